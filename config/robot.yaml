@@ -1,0 +1,1 @@
+../src/rrr3_model/rrr3_model/robot.yaml

@@ -1,0 +1,17 @@
+#!/usr/bin/env bash
+# Set up a fresh machine: a venv with the pinned Jazzy wheels and tools, then a colcon build.
+set -euo pipefail
+root="$(cd "$(dirname "${BASH_SOURCE[0]}")/.." && pwd)"
+cd "$root"
+py="${PYTHON:-python3.11}"
+if [ ! -x .venv/bin/python ]; then
+  "$py" -m venv .venv
+fi
+# shellcheck disable=SC1091
+. .venv/bin/activate
+python -m pip install -q --upgrade pip
+python -m pip install -q -r requirements.txt
+# colcon must run from this venv: its python is the one that can import rclpy.
+colcon --log-base build/log build --base-paths src --build-base build --install-base install \
+  --symlink-install --event-handlers console_direct- >/dev/null
+echo "rrr3: set up in $root (venv .venv, workspace install/)"

@@ -1,0 +1,9 @@
+#!/usr/bin/env bash
+# Run the lint and the whole test suite (unit tests of every package, then system tests).
+set -euo pipefail
+root="$(cd "$(dirname "${BASH_SOURCE[0]}")/.." && pwd)"
+cd "$root"
+# shellcheck disable=SC1091
+. scripts/env.sh
+ruff check src test bench scripts
+exec python -m pytest "$@"

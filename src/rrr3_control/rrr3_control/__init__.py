@@ -1,0 +1,1 @@
+"""PID and PID+AFC joint controllers and the controller_node."""

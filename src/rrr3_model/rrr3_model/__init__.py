@@ -1,0 +1,1 @@
+"""3-RRR planar parallel manipulator model: parameters, kinematics, NOC dynamics (no ROS imports)."""

@@ -1,0 +1,74 @@
+"""Fixed-step RK4 integration of the actuated-coordinate dynamics, tracking the assembly mode.
+
+The state is (t, theta, thetadot) plus the platform pose, which fixes the assembly mode: at every
+stage the pose is found by Newton from the previous one (`forward_kinematics`), so the actuated
+coordinates are a valid chart only away from parallel singularities. A step that ends with a
+singularity measure below the margin raises `SingularityError` instead of integrating on.
+"""
+
+from __future__ import annotations
+
+from collections.abc import Callable
+from dataclasses import dataclass
+
+import numpy as np
+
+from rrr3_model.dynamics import forward_dynamics
+from rrr3_model.jacobians import singularity_measures, task_velocity
+from rrr3_model.kinematics import SingularityError, as_array, forward_kinematics
+from rrr3_model.params import RobotParams
+
+TorqueInput = np.ndarray | Callable[[float], np.ndarray]
+DEFAULT_MARGIN = 0.02  # singularity measure (0 singular, 1 isotropic) at which integration stops
+
+
+@dataclass(frozen=True)
+class State:
+    t: float
+    theta: np.ndarray
+    theta_dot: np.ndarray
+    pose: np.ndarray  # platform (x, y, phi) of the tracked assembly mode
+
+
+def make_state(robot: RobotParams, t: float, theta: np.ndarray, theta_dot: np.ndarray, pose: np.ndarray) -> State:
+    """A validated state; `pose` is refined onto the loop closure of `theta`."""
+    theta = as_array("theta", theta, 3)
+    theta_dot = as_array("theta_dot", theta_dot, 3)
+    return State(float(t), theta.copy(), theta_dot.copy(), forward_kinematics(robot, theta, pose))
+
+
+def rk4_step(robot: RobotParams, s: State, tau: TorqueInput, dt: float,
+             margin: float = DEFAULT_MARGIN) -> State:
+    """One classical RK4 step of thetaddot = f(theta, thetadot, tau(t)); tau constant or a function of t."""
+    if callable(tau):
+        torque = tau
+    else:
+        tau_const = as_array("tau", tau, 3)
+
+        def torque(_t: float) -> np.ndarray:
+            return tau_const
+
+    xd = task_velocity(robot, s.pose, s.theta, s.theta_dot)
+
+    def stage(h: float, dth: np.ndarray, dthd: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+        th, thd = s.theta + h * dth, s.theta_dot + h * dthd
+        pose = forward_kinematics(robot, th, s.pose + h * xd)
+        return thd, forward_dynamics(robot, th, thd, torque(s.t + h), pose)
+
+    k1 = stage(0.0, np.zeros(3), np.zeros(3))
+    k2 = stage(0.5 * dt, *k1)
+    k3 = stage(0.5 * dt, *k2)
+    k4 = stage(dt, *k3)
+    theta = s.theta + dt / 6.0 * (k1[0] + 2 * k2[0] + 2 * k3[0] + k4[0])
+    theta_dot = s.theta_dot + dt / 6.0 * (k1[1] + 2 * k2[1] + 2 * k3[1] + k4[1])
+    if not (np.all(np.isfinite(theta)) and np.all(np.isfinite(theta_dot))):
+        raise SingularityError(f"integration produced non-finite values at t = {s.t + dt:.6g} s")
+    pose = forward_kinematics(robot, theta, s.pose + dt * xd)
+    m = singularity_measures(robot, pose, theta)
+    if m.parallel < margin or m.serial < margin:
+        kind = "parallel" if m.parallel < margin else "serial"
+        raise SingularityError(
+            f"{kind} singularity reached at t = {s.t + dt:.6g} s: measures parallel {float(m.parallel):.3g}, "
+            f"serial {float(m.serial):.3g} < margin {margin:.3g}; stopping instead of integrating on"
+        )
+    return State(s.t + dt, theta, theta_dot, pose)

@@ -1,0 +1,162 @@
+"""Run one rclpy node as a process: clean exit on one SIGINT/SIGTERM, clear start-up errors.
+
+Every rrr3 node's ``main()`` is ``sys.exit(run_node(MyNode))``. The contract:
+
+* One SIGINT or SIGTERM ends the process with status 0 within about 0.1 s plus the node's
+  ``on_shutdown()``: the executor is driven by ``spin_once`` with a short timeout, so the
+  Python-level handler runs even when no ROS work arrives (rclpy's own handlers are disabled;
+  with them a background process often stayed blocked in the wait).
+* An exception while constructing the node (bad parameter, missing file) prints one line
+  ``<program>: error: <message>`` on stderr, no traceback, and gives exit status 2.
+* A node ends its own run by calling ``request_exit(code)`` (see :class:`RunnableNode`, or any
+  node with a ``requested_exit_code`` attribute): the loop stops before the next spin and the
+  process exits with that code (0 = done, e.g. path complete; non-zero = fatal).
+* An optional ``on_shutdown()`` method is called once after spinning stops, whatever the reason
+  (signal, request, exception in a callback): nodes close files or zero torque there.
+* An exception escaping a callback prints its traceback, still runs ``on_shutdown()`` and gives
+  exit status 1.
+
+Executor: ``RRR3_EXECUTOR=single`` (default) or ``events`` (rclpy.experimental.EventsExecutor).
+"""
+
+from __future__ import annotations
+
+import os
+import signal
+import sys
+import traceback
+from collections.abc import Callable
+from types import FrameType
+
+import rclpy
+from rclpy.executors import Executor, SingleThreadedExecutor
+from rclpy.node import Node
+from rclpy.signals import SignalHandlerOptions
+
+# Longest time the loop blocks in the executor wait before it looks at the stop flag again.
+SPIN_PERIOD_S = 0.05
+EXECUTOR_ENV = "RRR3_EXECUTOR"
+EXECUTORS = ("single", "events")
+EXIT_OK = 0
+EXIT_CALLBACK_ERROR = 1
+EXIT_STARTUP_ERROR = 2
+# Logged by every node once it spins; launchers wait for it before they signal the node.
+READY_TEXT = "ready: spinning"
+
+
+class RunnableNode(Node):
+    """A Node that can end its own run under :func:`run_node` and has a shutdown hook."""
+
+    def __init__(self, node_name: str, **kwargs: object) -> None:
+        super().__init__(node_name, **kwargs)
+        self.requested_exit_code: int | None = None
+
+    def request_exit(self, code: int = EXIT_OK) -> None:
+        """Ask run_node to stop spinning and exit the process with ``code``."""
+        if self.requested_exit_code is None:
+            self.requested_exit_code = int(code)
+
+    def on_shutdown(self) -> None:
+        """Called once by run_node after spinning stops; override to release resources."""
+
+
+class _StopRequest:
+    """Set from the signal handler; read by the spin loop in the main thread."""
+
+    def __init__(self) -> None:
+        self.signal_name: str | None = None
+
+    def handle(self, signum: int, _frame: FrameType | None) -> None:
+        if self.signal_name is None:
+            self.signal_name = signal.Signals(signum).name
+
+
+def _program_name() -> str:
+    return os.path.basename(sys.argv[0]) if sys.argv and sys.argv[0] else "node"
+
+
+def _one_line(exc: BaseException) -> str:
+    """``Type: message`` on one line; the type name tells a KeyError from a ValueError."""
+    text = " ".join(str(exc).split())
+    return f"{type(exc).__name__}: {text}" if text else type(exc).__name__
+
+
+def executor_kind() -> str:
+    """The executor chosen by $RRR3_EXECUTOR ('single' if unset); ValueError if unknown."""
+    kind = os.environ.get(EXECUTOR_ENV, "single").strip() or "single"
+    if kind not in EXECUTORS:
+        raise ValueError(f"{EXECUTOR_ENV}={kind!r} is not one of {', '.join(EXECUTORS)}")
+    return kind
+
+
+def make_executor(kind: str) -> Executor:
+    """A new executor of ``kind`` ('single' or 'events')."""
+    if kind == "single":
+        return SingleThreadedExecutor()
+    if kind == "events":
+        from rclpy.experimental import EventsExecutor
+
+        return EventsExecutor()
+    raise ValueError(f"{EXECUTOR_ENV}={kind!r} is not one of {', '.join(EXECUTORS)}")
+
+
+def _spin_until_stopped(executor: Executor, node: Node, stop: _StopRequest) -> None:
+    while stop.signal_name is None and getattr(node, "requested_exit_code", None) is None:
+        if not rclpy.ok(context=node.context):
+            return
+        executor.spin_once(timeout_sec=SPIN_PERIOD_S)
+
+
+def _call_on_shutdown(node: Node, prog: str) -> bool:
+    hook = getattr(node, "on_shutdown", None)
+    if hook is None:
+        return True
+    try:
+        hook()
+    except Exception as exc:  # a failing hook must not keep the process alive
+        print(f"{prog}: error in on_shutdown: {_one_line(exc)}", file=sys.stderr, flush=True)
+        return False
+    return True
+
+
+def run_node(make_node: Callable[[], Node], args: list[str] | None = None) -> int:
+    """Initialise rclpy, build the node with ``make_node()``, spin it until stopped, clean up.
+
+    Returns the process exit status (see the module docstring). ``args`` are the command-line
+    arguments for rclpy (``--ros-args ...``); None means ``sys.argv``.
+    """
+    prog = _program_name()
+    stop = _StopRequest()
+    # Handlers first, so a signal during start-up also ends in a clean exit.
+    signal.signal(signal.SIGINT, stop.handle)
+    signal.signal(signal.SIGTERM, stop.handle)
+    try:
+        kind = executor_kind()
+        rclpy.init(args=args, signal_handler_options=SignalHandlerOptions.NO)
+        executor = make_executor(kind)
+    except Exception as exc:
+        print(f"{prog}: error: {_one_line(exc)}", file=sys.stderr, flush=True)
+        return EXIT_STARTUP_ERROR
+    try:
+        node = make_node()
+    except Exception as exc:
+        print(f"{prog}: error: {_one_line(exc)}", file=sys.stderr, flush=True)
+        rclpy.try_shutdown()
+        return EXIT_STARTUP_ERROR
+    code = EXIT_OK
+    executor.add_node(node)
+    node.get_logger().info(f"{READY_TEXT} ({kind} executor)")
+    try:
+        _spin_until_stopped(executor, node, stop)
+    except Exception:
+        traceback.print_exc()
+        code = EXIT_CALLBACK_ERROR
+    if not _call_on_shutdown(node, prog):
+        code = code or EXIT_CALLBACK_ERROR
+    requested = getattr(node, "requested_exit_code", None)
+    if code == EXIT_OK and stop.signal_name is None and requested is not None:
+        code = int(requested)
+    executor.remove_node(node)
+    node.destroy_node()
+    rclpy.try_shutdown()
+    return code

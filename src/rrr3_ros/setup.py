@@ -1,0 +1,28 @@
+from glob import glob
+
+from setuptools import find_packages, setup
+
+package_name = "rrr3_ros"
+
+setup(
+    name=package_name,
+    version="0.1.0",
+    packages=find_packages(exclude=["test"]),
+    data_files=[
+        ("share/ament_index/resource_index/packages", ["resource/" + package_name]),
+        ("share/" + package_name, ["package.xml", *glob("README.md")]),
+        ("share/" + package_name + "/config", glob("config/*.yaml")),
+    ],
+    package_data={package_name: ["*.yaml"]},
+    install_requires=["setuptools"],
+    zip_safe=True,
+    maintainer="rrr3 developers",
+    maintainer_email="rrr3@example.com",
+    description="Shared ROS-shell helpers for rrr3 nodes: node runner with clean shutdown, QoS, message conversions.",
+    license="Apache-2.0",
+    entry_points={
+        "console_scripts": [
+
+        ],
+    },
+)

@@ -1,0 +1,1 @@
+"""Plant emulation: integrator, disturbances, sensor models and the plant_node."""

@@ -1,0 +1,28 @@
+from glob import glob
+
+from setuptools import find_packages, setup
+
+package_name = "rrr3_sim"
+
+setup(
+    name=package_name,
+    version="0.1.0",
+    packages=find_packages(exclude=["test"]),
+    data_files=[
+        ("share/ament_index/resource_index/packages", ["resource/" + package_name]),
+        ("share/" + package_name, ["package.xml", *glob("README.md")]),
+        ("share/" + package_name + "/config", glob("config/*.yaml")),
+    ],
+    package_data={package_name: ["*.yaml"]},
+    install_requires=["setuptools"],
+    zip_safe=True,
+    maintainer="rrr3 developers",
+    maintainer_email="rrr3@example.com",
+    description="Plant emulation: integrator, disturbances, sensor models and the plant_node.",
+    license="Apache-2.0",
+    entry_points={
+        "console_scripts": [
+            'plant_node = rrr3_sim.plant_node:main'
+        ],
+    },
+)
