@@ -11,7 +11,7 @@ setup(
     data_files=[
         ("share/ament_index/resource_index/packages", ["resource/" + package_name]),
         ("share/" + package_name, ["package.xml", *glob("README.md")]),
-        ("share/" + package_name + "/config", glob("config/*.yaml")),
+        ("share/" + package_name + "/config/paper", glob("config/paper/*.yaml")),
     ],
     package_data={package_name: ["*.yaml"]},
     install_requires=["setuptools"],

@@ -103,7 +103,9 @@ def _read_only_vectors(obj: object, owner: str, fields: tuple[str, ...]) -> None
     for name in fields:
         arr = finite_vector(f"{owner}.{name}", getattr(obj, name))
         if length is not None and arr.size != length:
-            raise ValueError(f"{owner}.{name} has {arr.size} entries, {owner}.{fields[0]} {length}")
+            raise ValueError(
+                f"{owner}.{name} has {arr.size} entries but {owner}.{fields[0]} has {length}"
+            )
         length = arr.size
         arr.setflags(write=False)
         object.__setattr__(obj, name, arr)

@@ -4,10 +4,18 @@ The state is (t, theta, thetadot) plus the platform pose, which fixes the assemb
 stage the pose is found by Newton from the previous one (`forward_kinematics`), so the actuated
 coordinates are a valid chart only away from parallel singularities. A step that ends with a
 singularity measure below the margin raises `SingularityError` instead of integrating on.
+
+Backends: `rk4_step` runs the compiled kernel of `rrr3_model.fast` (numba, same results to round-off)
+when numba is importable, else this module's numpy code, which stays the reference. Choose with the
+`backend` argument or the environment variable RRR3_BACKEND = numpy | numba | auto (the default).
 """
 
 from __future__ import annotations
 
+import functools
+import importlib.util
+import math
+import os
 from collections.abc import Callable
 from dataclasses import dataclass
 
@@ -20,6 +28,29 @@ from rrr3_model.params import RobotParams
 
 TorqueInput = np.ndarray | Callable[[float], np.ndarray]
 DEFAULT_MARGIN = 0.02  # singularity measure (0 singular, 1 isotropic) at which integration stops
+BACKENDS = ("auto", "numpy", "numba")
+
+
+class BackendError(ValueError):
+    """An unknown integration backend, or 'numba' asked for without numba installed."""
+
+
+@functools.cache
+def _numba_available() -> bool:
+    return importlib.util.find_spec("numba") is not None
+
+
+def resolve_backend(backend: str | None = None) -> str:
+    """'numpy' or 'numba' for a `backend` argument; None reads RRR3_BACKEND (default 'auto': numba if installed)."""
+    source = "backend" if backend is not None else "RRR3_BACKEND"
+    name = backend if backend is not None else os.environ.get("RRR3_BACKEND", "auto")
+    if name not in BACKENDS:
+        raise BackendError(f"{source} must be one of {', '.join(BACKENDS)}, got {name!r}")
+    if name == "auto":
+        return "numba" if _numba_available() else "numpy"
+    if name == "numba" and not _numba_available():
+        raise BackendError(f"{source} = 'numba' but numba is not installed (pip install numba, see requirements.txt)")
+    return name
 
 
 @dataclass(frozen=True)
@@ -38,8 +69,20 @@ def make_state(robot: RobotParams, t: float, theta: np.ndarray, theta_dot: np.nd
 
 
 def rk4_step(robot: RobotParams, s: State, tau: TorqueInput, dt: float,
-             margin: float = DEFAULT_MARGIN) -> State:
-    """One classical RK4 step of thetaddot = f(theta, thetadot, tau(t)); tau constant or a function of t."""
+             margin: float = DEFAULT_MARGIN, backend: str | None = None) -> State:
+    """One classical RK4 step of thetaddot = f(theta, thetadot, tau(t)); tau constant or a function of t.
+
+    A function tau is evaluated at t, t + dt/2 and t + dt. `backend`: see the module docstring.
+    """
+    if not (math.isfinite(dt) and dt > 0.0):
+        raise ValueError(f"'dt' must be a finite time step > 0 s, got {dt!r}")
+    if resolve_backend(backend) == "numba":
+        from rrr3_model import fast  # imported on first use: numba's import and JIT cost only when wanted
+
+        theta, theta_dot, pose = fast.rk4_step(
+            robot, s.t, s.theta, s.theta_dot, s.pose, fast.stage_torques(tau, s.t, dt), dt, margin
+        )
+        return State(s.t + dt, theta, theta_dot, pose)
     if callable(tau):
         torque = tau
     else:

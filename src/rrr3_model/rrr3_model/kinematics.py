@@ -51,7 +51,7 @@ def as_array(name: str, value: Any, last: int) -> np.ndarray:
 
 def check_mode(mode: Any) -> np.ndarray:
     """The working mode as a float array of three signs."""
-    m = tuple(int(s) for s in mode) if len(mode) == 3 else ()
+    m = tuple(np.ravel(mode).tolist()) if np.size(mode) == 3 else ()  # floats too: 1.5 must not pass as 1
     if m not in WORKING_MODES:
         raise ValueError(f"working mode must be three signs +1/-1, got {mode!r}")
     return np.asarray(m, dtype=float)

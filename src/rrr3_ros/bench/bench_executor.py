@@ -3,8 +3,8 @@
 Usage: ``python src/rrr3_ros/bench/bench_executor.py [--seconds 3] [--trials 5]``
 (after ``. scripts/env.sh``). Two processes on an isolated graph: ``ping`` publishes a counter,
 ``pong`` echoes it, ``ping`` sends the next one on each echo (a sensor/command round trip).
-Then each kind's ``pong`` is stopped with SIGINT and SIGTERM ``--trials`` times; the wall time
-from signal to exit is printed.
+Then each kind's ``ping`` is stopped mid-run with SIGINT and SIGTERM ``--trials`` times; the wall
+time from signal to exit (and the exit status, -999 = still running after 5 s) is printed.
 """
 
 from __future__ import annotations
@@ -13,6 +13,7 @@ import argparse
 import os
 import re
 import signal
+import subprocess
 import sys
 import tempfile
 import time
@@ -85,17 +86,25 @@ def measure_rate(kind: str, seconds: float, workdir: Path) -> float:
 
 
 def measure_exit(kind: str, sig: int, trials: int, workdir: Path) -> list[tuple[float, int]]:
+    """Signal-to-exit time of ``ping`` while it is busy round-tripping with ``pong``."""
     results = []
     for i in range(trials):
         env = isolated_env() | {"RRR3_EXECUTOR": kind}
-        with NodeProcess(_node_argv("pong"), workdir / f"exit_{kind}_{i}.log", env=env) as pong:
-            pong.wait_for_log(READY_TEXT)
+        with (
+            NodeProcess(_node_argv("pong"), workdir / f"xpong_{kind}_{i}.log", env=env),
+            NodeProcess(
+                _node_argv("ping"), workdir / f"xping_{kind}_{i}.log", env=env,
+                parameters={"seconds": 60.0},
+            ) as ping,
+        ):
+            ping.wait_for_log(READY_TEXT)
+            time.sleep(1.0)
             t0 = time.perf_counter()
-            pong.send_signal(sig)
+            ping.send_signal(sig)
             try:
-                status = pong.wait(timeout=5.0)
-            except Exception:
-                status = -999  # still running after 5 s: the `with` exit escalates
+                status = ping.wait(timeout=5.0)
+            except subprocess.TimeoutExpired:
+                status = -999  # still running after 5 s: leaving `with` escalates to SIGKILL
             results.append((time.perf_counter() - t0, status))
     return results
 

@@ -16,7 +16,13 @@ Every rrr3 node's ``main()`` is ``sys.exit(run_node(MyNode))``. The contract:
 * An exception escaping a callback prints its traceback, still runs ``on_shutdown()`` and gives
   exit status 1.
 
-Executor: ``RRR3_EXECUTOR=single`` (default) or ``events`` (rclpy.experimental.EventsExecutor).
+Executor: ``RRR3_EXECUTOR=single`` (default) or ``events`` (rclpy.experimental.EventsExecutor),
+or ``run_node(..., executor=...)`` to pin one. Measured with src/rrr3_ros/bench/bench_executor.py
+(2 cores): lockstep ping-pong 1.8-3.0 k round trips/s single, 4.2-5.4 k events; both exited in
+0.16-0.22 s after one SIGINT or SIGTERM, busy or idle, in every trial. The default stays
+``single`` because this EventsExecutor raises ``SystemError: null argument to internal routine``
+for any subscription whose callback takes the message info (the recorder needs it), and it is
+experimental; nodes without such callbacks may run with ``events`` for speed.
 """
 
 from __future__ import annotations
@@ -81,9 +87,10 @@ def _one_line(exc: BaseException) -> str:
     return f"{type(exc).__name__}: {text}" if text else type(exc).__name__
 
 
-def executor_kind() -> str:
-    """The executor chosen by $RRR3_EXECUTOR ('single' if unset); ValueError if unknown."""
-    kind = os.environ.get(EXECUTOR_ENV, "single").strip() or "single"
+def executor_kind(pinned: str | None = None) -> str:
+    """``pinned``, else $RRR3_EXECUTOR, else 'single'; ValueError if not a known kind."""
+    kind = pinned if pinned is not None else os.environ.get(EXECUTOR_ENV, "single").strip()
+    kind = kind or "single"
     if kind not in EXECUTORS:
         raise ValueError(f"{EXECUTOR_ENV}={kind!r} is not one of {', '.join(EXECUTORS)}")
     return kind
@@ -119,11 +126,14 @@ def _call_on_shutdown(node: Node, prog: str) -> bool:
     return True
 
 
-def run_node(make_node: Callable[[], Node], args: list[str] | None = None) -> int:
+def run_node(
+    make_node: Callable[[], Node], args: list[str] | None = None, *, executor: str | None = None
+) -> int:
     """Initialise rclpy, build the node with ``make_node()``, spin it until stopped, clean up.
 
     Returns the process exit status (see the module docstring). ``args`` are the command-line
-    arguments for rclpy (``--ros-args ...``); None means ``sys.argv``.
+    arguments for rclpy (``--ros-args ...``); None means ``sys.argv``. ``executor`` pins the
+    executor kind, overriding $RRR3_EXECUTOR.
     """
     prog = _program_name()
     stop = _StopRequest()
@@ -131,23 +141,19 @@ def run_node(make_node: Callable[[], Node], args: list[str] | None = None) -> in
     signal.signal(signal.SIGINT, stop.handle)
     signal.signal(signal.SIGTERM, stop.handle)
     try:
-        kind = executor_kind()
+        kind = executor_kind(executor)
         rclpy.init(args=args, signal_handler_options=SignalHandlerOptions.NO)
-        executor = make_executor(kind)
-    except Exception as exc:
-        print(f"{prog}: error: {_one_line(exc)}", file=sys.stderr, flush=True)
-        return EXIT_STARTUP_ERROR
-    try:
+        spinner = make_executor(kind)
         node = make_node()
     except Exception as exc:
         print(f"{prog}: error: {_one_line(exc)}", file=sys.stderr, flush=True)
         rclpy.try_shutdown()
         return EXIT_STARTUP_ERROR
     code = EXIT_OK
-    executor.add_node(node)
+    spinner.add_node(node)
     node.get_logger().info(f"{READY_TEXT} ({kind} executor)")
     try:
-        _spin_until_stopped(executor, node, stop)
+        _spin_until_stopped(spinner, node, stop)
     except Exception:
         traceback.print_exc()
         code = EXIT_CALLBACK_ERROR
@@ -156,7 +162,7 @@ def run_node(make_node: Callable[[], Node], args: list[str] | None = None) -> in
     requested = getattr(node, "requested_exit_code", None)
     if code == EXIT_OK and stop.signal_name is None and requested is not None:
         code = int(requested)
-    executor.remove_node(node)
+    spinner.remove_node(node)
     node.destroy_node()
     rclpy.try_shutdown()
     return code

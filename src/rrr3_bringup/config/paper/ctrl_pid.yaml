@@ -1,0 +1,4 @@
+# PID alone (eq. 24).
+controller_node:
+  ros__parameters:
+    mode: pid

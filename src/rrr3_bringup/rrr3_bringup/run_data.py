@@ -1,0 +1,42 @@
+"""One closed-loop run as arrays: what the offline runner logs and what analysis reads back from MCAP.
+
+Row k is control sample k at time t[k]: the sensor sample, the setpoint used with it, the command
+computed from them (applied over [t_k, t_k+1)), the true disturbance and the AFC estimate.
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass, field, fields
+
+import numpy as np
+
+RUN_FIELDS = (
+    "t", "q_des", "qd_des", "q", "qd", "effort", "acceleration", "pose_des", "pose",
+    "tau_cmd", "disturbance", "q_star",
+)
+
+
+@dataclass(frozen=True)
+class RunData:
+    name: str
+    t: np.ndarray  # (n,) s
+    q_des: np.ndarray  # (n, 3) joint setpoints, rad
+    qd_des: np.ndarray
+    q: np.ndarray  # (n, 3) sensed joint angles
+    qd: np.ndarray
+    effort: np.ndarray  # sensed actuator torque
+    acceleration: np.ndarray  # sensed joint acceleration
+    pose_des: np.ndarray  # (n, 3) desired platform pose
+    pose: np.ndarray  # (n, 3) true platform pose
+    tau_cmd: np.ndarray  # (n, 3) command computed at t_k
+    disturbance: np.ndarray  # (n, 3) true injected disturbance at t_k
+    q_star: np.ndarray  # (n, 3) AFC estimate (zeros under PID)
+    status: str = "completed"  # or "singular" / "failed"
+    message: str = ""
+    meta: dict[str, str] = field(default_factory=dict)
+
+    def __len__(self) -> int:
+        return int(self.t.shape[0])
+
+    def arrays(self) -> dict[str, np.ndarray]:
+        return {f.name: getattr(self, f.name) for f in fields(self) if f.name in RUN_FIELDS}

@@ -1,0 +1,488 @@
+"""Compiled (numba) twins of `dynamics.forward_dynamics` and `integrate.rk4_step`, one state at a time.
+
+Why: on 3x3 arrays numpy spends its time in per-call overhead (about 200 us per forward-dynamics
+evaluation, 1.2 ms per RK4 step), so 1 kHz simulation ran slower than real time. The numpy modules
+stay the reference; these kernels do the same arithmetic in scalar loops (test_fast.py checks them to
+round-off) and report failures as a status code that the wrappers turn into the numpy path's errors.
+
+Same equations as dynamics.py: the twist-shape matrix T (21 x 3), M = T^T M_total T and
+C thetadot = T^T M_total (Tdot thetadot), G = -T^T W^g (eq. 22), M thetaddot = tau + tau_f - C thetadot - G
+(eq. 23). Tdot thetadot is built as a vector (no 21 x 3 Tdot): only its product with thetadot is used.
+
+JIT cache (`cache=True`): the first call in a fresh checkout compiles (seconds, see bench/bench_model.py)
+and writes the machine code to `__pycache__` beside this file (through the colcon symlink install that is
+src/rrr3_model/rrr3_model/__pycache__); when that is not writable numba uses ~/.cache/numba, and
+$NUMBA_CACHE_DIR overrides both. Entries are keyed by a hash of this file, so an edit recompiles.
+"""
+
+from __future__ import annotations
+
+import math
+import weakref
+from collections.abc import Callable
+
+import numpy as np
+from numba import njit
+
+from rrr3_model.dynamics import gravity_wrench, mass_matrix_total
+from rrr3_model.kinematics import SingularityError, as_array
+from rrr3_model.params import RobotParams
+
+# Layout of the packed robot constants (`robot_constants`), indices into one float64 vector.
+_O = 0  # base joints O_i, (3, 2) row-major, eq. 7
+_L1, _L2, _L3 = 6, 7, 8  # link lengths
+_PJA = 9  # platform_joint_angles phi_i - phi (3), eq. 6
+_MT = 12  # diagonal of M_total (21), eq. 19 and 21
+_WG = 33  # gravity wrench W^g (21), eq. 18
+_CP, _CD = 54, 55  # CoM distance / link length, proximal and distal
+_AV, _AC, _PV, _PC, _SMOOTH = 56, 57, 58, 59, 60  # friction coefficients (params.Friction)
+_FRICTION_ON = 61  # 1.0 when any friction coefficient is non-zero
+_N_CONSTANTS = 62
+
+# Kernel status codes (0 is success).
+OK = 0
+FK_SINGULAR = 1  # Newton met an exactly singular parallel Jacobian
+FK_DIVERGED = 2  # Newton did not converge from the previous pose
+PARALLEL_SINGULAR = 3  # the parallel Jacobian A is exactly singular in the velocity map / dynamics
+NON_FINITE = 4  # the RK4 update produced NaN or inf
+BAD_TORQUE = 5  # a stage torque is NaN or inf
+PARALLEL_MARGIN = 6  # the step ends closer to a parallel singularity than the margin
+SERIAL_MARGIN = 7  # ... or to a serial one
+
+_FK_TOL, _FK_ITERS = 1e-14, 30  # kinematics.forward_kinematics defaults
+_JACOBI_TOL, _JACOBI_SWEEPS = 1e-15, 30
+
+
+def _pack(robot: RobotParams) -> np.ndarray:
+    p = np.zeros(_N_CONSTANTS)
+    p[_O:_O + 6] = robot.base_joints.ravel()
+    p[_L1], p[_L2], p[_L3] = robot.l1, robot.l2, robot.l3
+    p[_PJA:_PJA + 3] = robot.platform_joint_angles
+    p[_MT:_MT + 21] = mass_matrix_total(robot)
+    p[_WG:_WG + 21] = gravity_wrench(robot)
+    p[_CP], p[_CD] = robot.proximal.com / robot.l1, robot.distal.com / robot.l2
+    f = robot.friction
+    p[[_AV, _AC, _PV, _PC, _SMOOTH]] = (
+        f.active_viscous, f.active_coulomb, f.passive_viscous, f.passive_coulomb, f.coulomb_smoothing
+    )
+    p[_FRICTION_ON] = 1.0 if f.any else 0.0
+    p.setflags(write=False)
+    return p
+
+
+_CONSTANTS: dict[int, tuple[weakref.ref, np.ndarray]] = {}
+
+
+def robot_constants(robot: RobotParams) -> np.ndarray:
+    """The robot packed into the float vector the kernels read; packed once per (immutable) RobotParams object."""
+    key = id(robot)
+    hit = _CONSTANTS.get(key)
+    if hit is not None and hit[0]() is robot:
+        return hit[1]
+    packed = _pack(robot)
+    _CONSTANTS[key] = (weakref.ref(robot, lambda _ref, k=key: _CONSTANTS.pop(k, None)), packed)
+    return packed
+
+
+# ---------------------------------------------------------------- small dense algebra (3 x 3)
+
+Work = tuple  # the scratch arrays of `_workspace`
+
+
+@njit(cache=True)
+def _workspace() -> Work:
+    """Scratch arrays for the helpers below, allocated once per kernel call (allocation dominated the cost)."""
+    return (
+        np.empty((3, 2)), np.empty((3, 2)), np.empty((3, 2)),  # a_i, d_i, b_i
+        np.empty((3, 3)), np.empty(3, np.int64),  # LU factors of A (or of M, the Newton Jacobian), pivots
+        np.empty((3, 3)), np.empty((3, 2, 3)), np.empty((3, 3)),  # J = A^-1 B, Rel_i, beta rows
+        np.empty((21, 3)), np.empty(21), np.empty((3, 3)), np.empty((3, 3)),  # T, Tdot thetadot, M, friction rows
+        np.empty(3), np.empty((3, 2)), np.empty(3), np.empty(3),  # xdot, d_dot_i, Jdot thetadot, rhs / residual
+    )
+
+
+@njit(cache=True)
+def _lu3(m: np.ndarray, piv: np.ndarray) -> bool:
+    """LU with partial pivoting in place (LAPACK getrf); False on an exactly zero pivot, as numpy's solve raises."""
+    for k in range(3):
+        r = k
+        for i in range(k + 1, 3):
+            if abs(m[i, k]) > abs(m[r, k]):
+                r = i
+        piv[k] = r
+        if m[r, k] == 0.0:
+            return False
+        if r != k:
+            for j in range(3):
+                m[k, j], m[r, j] = m[r, j], m[k, j]
+        for i in range(k + 1, 3):
+            m[i, k] /= m[k, k]
+            for j in range(k + 1, 3):
+                m[i, j] -= m[i, k] * m[k, j]
+    return True
+
+
+@njit(cache=True)
+def _lu_solve3(lu: np.ndarray, piv: np.ndarray, x: np.ndarray) -> None:
+    """x <- A^-1 x for the factors of `_lu3`."""
+    for k in range(3):
+        r = piv[k]
+        x[k], x[r] = x[r], x[k]
+    for i in range(1, 3):
+        for j in range(i):
+            x[i] -= lu[i, j] * x[j]
+    for i in range(2, -1, -1):
+        for j in range(i + 1, 3):
+            x[i] -= lu[i, j] * x[j]
+        x[i] /= lu[i, i]
+
+
+@njit(cache=True)
+def _singular_value_ratio(m: np.ndarray) -> float:
+    """sigma_min / sigma_max of a 3x3 matrix (overwritten) by one-sided Jacobi: rotate columns until orthogonal."""
+    for _ in range(_JACOBI_SWEEPS):
+        rotated = False
+        for p in range(2):
+            for q in range(p + 1, 3):
+                alpha = m[0, p] ** 2 + m[1, p] ** 2 + m[2, p] ** 2
+                beta = m[0, q] ** 2 + m[1, q] ** 2 + m[2, q] ** 2
+                gamma = m[0, p] * m[0, q] + m[1, p] * m[1, q] + m[2, p] * m[2, q]
+                if abs(gamma) <= _JACOBI_TOL * math.sqrt(alpha * beta):
+                    continue
+                rotated = True
+                zeta = (beta - alpha) / (2.0 * gamma)
+                t = math.copysign(1.0, zeta) / (abs(zeta) + math.sqrt(1.0 + zeta * zeta))
+                c = 1.0 / math.sqrt(1.0 + t * t)
+                s = c * t
+                for i in range(3):
+                    mp, mq = m[i, p], m[i, q]
+                    m[i, p] = c * mp - s * mq
+                    m[i, q] = s * mp + c * mq
+        if not rotated:
+            break
+    lo, hi = math.inf, 0.0
+    for j in range(3):
+        n = math.sqrt(m[0, j] ** 2 + m[1, j] ** 2 + m[2, j] ** 2)
+        lo, hi = min(lo, n), max(hi, n)
+    return lo / hi
+
+
+# ---------------------------------------------------------------- kinematics
+
+@njit(cache=True)
+def _legs(p: np.ndarray, theta: np.ndarray, pose: np.ndarray, a: np.ndarray, d: np.ndarray, b: np.ndarray) -> None:
+    """a_i = A_i - O_i, d_i = B_i - A_i, b_i = B_i - C (jacobians.leg_geometry), each (3, 2); eq. 4-7."""
+    for i in range(3):
+        ox, oy = p[_O + 2 * i], p[_O + 2 * i + 1]
+        ax, ay = ox + p[_L1] * math.cos(theta[i]), oy + p[_L1] * math.sin(theta[i])
+        phi_i = pose[2] + p[_PJA + i]
+        bx, by = pose[0] - p[_L3] * math.cos(phi_i), pose[1] - p[_L3] * math.sin(phi_i)
+        a[i, 0], a[i, 1] = ax - ox, ay - oy
+        d[i, 0], d[i, 1] = bx - ax, by - ay
+        b[i, 0], b[i, 1] = bx - pose[0], by - pose[1]
+
+
+@njit(cache=True)
+def _parallel_jacobian(d: np.ndarray, b: np.ndarray, am: np.ndarray) -> None:
+    """Rows A_i. = [d_i^T, b_i x d_i] of A xdot = B thetadot."""
+    for i in range(3):
+        am[i, 0], am[i, 1] = d[i, 0], d[i, 1]
+        am[i, 2] = b[i, 0] * d[i, 1] - b[i, 1] * d[i, 0]
+
+
+@njit(cache=True)
+def _forward_kinematics(p: np.ndarray, theta: np.ndarray, guess: np.ndarray, pose: np.ndarray, ws: Work) -> int:
+    """Branch-tracking FK into `pose`: Newton on 1/2 (|d_i|^2 - l2^2) = 0 from `guess` (kinematics._newton_pose)."""
+    a, d, b, jac, piv, f = ws[0], ws[1], ws[2], ws[3], ws[4], ws[15]
+    pose[:] = guess
+    for it in range(_FK_ITERS + 1):
+        _legs(p, theta, pose, a, d, b)
+        closed = True
+        for i in range(3):
+            f[i] = 0.5 * (d[i, 0] ** 2 + d[i, 1] ** 2 - p[_L2] ** 2)
+            closed = closed and abs(f[i]) < _FK_TOL
+        if closed:
+            return OK
+        if it == _FK_ITERS:
+            break
+        _parallel_jacobian(d, b, jac)
+        if not _lu3(jac, piv):
+            return FK_SINGULAR
+        _lu_solve3(jac, piv, f)
+        for k in range(3):
+            pose[k] -= f[k]
+    return FK_DIVERGED
+
+
+@njit(cache=True)
+def _task_velocity(p: np.ndarray, theta: np.ndarray, theta_dot: np.ndarray, pose: np.ndarray,
+                   xd: np.ndarray, ws: Work) -> int:
+    """xdot = A^-1 B thetadot (jacobians.task_velocity) into `xd`."""
+    a, d, b, am, piv = ws[0], ws[1], ws[2], ws[3], ws[4]
+    _legs(p, theta, pose, a, d, b)
+    _parallel_jacobian(d, b, am)
+    if not _lu3(am, piv):
+        return PARALLEL_SINGULAR
+    for i in range(3):
+        xd[i] = (a[i, 0] * d[i, 1] - a[i, 1] * d[i, 0]) * theta_dot[i]
+    _lu_solve3(am, piv, xd)
+    return OK
+
+
+# ---------------------------------------------------------------- dynamics
+
+@njit(cache=True)
+def _joint_friction(rows: np.ndarray, theta_dot: np.ndarray, viscous: float, coulomb: float, smooth: float,
+                    tau_f: np.ndarray) -> None:
+    """tau_f -= w_k (viscous w_k . thetadot + coulomb tanh(w_k . thetadot / smooth)) for the 3 joint-rate rows w_k."""
+    for k in range(3):
+        w = rows[k, 0] * theta_dot[0] + rows[k, 1] * theta_dot[1] + rows[k, 2] * theta_dot[2]
+        t = viscous * w + coulomb * math.tanh(w / smooth)
+        for j in range(3):
+            tau_f[j] -= rows[k, j] * t
+
+
+@njit(cache=True)
+def _forward_dynamics(p: np.ndarray, theta: np.ndarray, theta_dot: np.ndarray, tau: np.ndarray, pose: np.ndarray,
+                      out: np.ndarray, ws: Work) -> int:
+    """thetaddot = M^-1 (tau + tau_f - C thetadot - G) (eq. 22-23) into `out`; dynamics._rates/_assemble in loops."""
+    a, d, b, lu, piv, jm, rel, beta, tm, tdd, m, rows, xd, dd, q, rhs = ws
+    _legs(p, theta, pose, a, d, b)
+    _parallel_jacobian(d, b, lu)
+    if not _lu3(lu, piv):
+        return PARALLEL_SINGULAR
+    # J = A^-1 B (xdot = J thetadot), column j solves A x = bd_j e_j.
+    for j in range(3):
+        q[:] = 0.0
+        q[j] = a[j, 0] * d[j, 1] - a[j, 1] * d[j, 0]
+        _lu_solve3(lu, piv, q)
+        jm[:, j] = q
+    l2sq = p[_L2] ** 2
+    cp, cd = p[_CP], p[_CD]
+    # Rel_i: d(d_i)/dt = Rel_i thetadot = (v_C + phidot E b_i) - theta_i_dot E a_i; beta_i_dot = beta_i . thetadot.
+    for i in range(3):
+        for j in range(3):
+            rx = jm[0, j] - b[i, 1] * jm[2, j]
+            ry = jm[1, j] + b[i, 0] * jm[2, j]
+            if j == i:
+                rx += a[i, 1]
+                ry -= a[i, 0]
+            rel[i, 0, j], rel[i, 1, j] = rx, ry
+            beta[i, j] = (-d[i, 1] * rx + d[i, 0] * ry) / l2sq
+    # T: rows (omega, v_x, v_y) of proximal 1-3, distal 1-3, platform (dynamics._twist_shape).
+    tm[:] = 0.0
+    for i in range(3):
+        tm[3 * i, i] = 1.0
+        tm[3 * i + 1, i] = -cp * a[i, 1]
+        tm[3 * i + 2, i] = cp * a[i, 0]
+        k = 9 + 3 * i
+        for j in range(3):
+            tm[k, j] = beta[i, j]
+            tm[k + 1, j] = -cd * d[i, 1] * beta[i, j]
+            tm[k + 2, j] = cd * d[i, 0] * beta[i, j]
+        tm[k + 1, i] -= a[i, 1]
+        tm[k + 2, i] += a[i, 0]
+    for j in range(3):
+        tm[18, j], tm[19, j], tm[20, j] = jm[2, j], jm[0, j], jm[1, j]
+    # xdot, d_dot_i, and Jdot thetadot = A^-1 (Bdot thetadot - Adot xdot) (dynamics._twist_shape_dot).
+    for r in range(3):
+        xd[r] = jm[r, 0] * theta_dot[0] + jm[r, 1] * theta_dot[1] + jm[r, 2] * theta_dot[2]
+    for i in range(3):
+        for c in range(2):
+            dd[i, c] = rel[i, c, 0] * theta_dot[0] + rel[i, c, 1] * theta_dot[1] + rel[i, c, 2] * theta_dot[2]
+        adx, ady = -theta_dot[i] * a[i, 1], theta_dot[i] * a[i, 0]
+        bdx, bdy = -xd[2] * b[i, 1], xd[2] * b[i, 0]
+        am_dot_rot = bdx * d[i, 1] - bdy * d[i, 0] + b[i, 0] * dd[i, 1] - b[i, 1] * dd[i, 0]
+        bd_dot = adx * d[i, 1] - ady * d[i, 0] + a[i, 0] * dd[i, 1] - a[i, 1] * dd[i, 0]
+        q[i] = bd_dot * theta_dot[i] - (dd[i, 0] * xd[0] + dd[i, 1] * xd[1] + am_dot_rot * xd[2])
+    _lu_solve3(lu, piv, q)
+    # Tdot thetadot, body by body.
+    tdd[:] = 0.0
+    for i in range(3):
+        w2 = theta_dot[i] ** 2
+        tdd[3 * i + 1], tdd[3 * i + 2] = -cp * w2 * a[i, 0], -cp * w2 * a[i, 1]
+        # Rel_dot_i thetadot = Jdot thetadot [:2] + E b_dot phidot + E b_i (Jdot thetadot)[2] + theta_i_dot^2 a_i
+        rdx = q[0] - xd[2] * xd[2] * b[i, 0] - b[i, 1] * q[2] + w2 * a[i, 0]
+        rdy = q[1] - xd[2] * xd[2] * b[i, 1] + b[i, 0] * q[2] + w2 * a[i, 1]
+        beta_ddot = (-d[i, 1] * rdx + d[i, 0] * rdy) / l2sq  # Tdot row of omega_i, times thetadot
+        beta_dot = (-d[i, 1] * dd[i, 0] + d[i, 0] * dd[i, 1]) / l2sq
+        k = 9 + 3 * i
+        tdd[k] = beta_ddot
+        tdd[k + 1] = -w2 * a[i, 0] - cd * d[i, 1] * beta_ddot - cd * dd[i, 1] * beta_dot
+        tdd[k + 2] = -w2 * a[i, 1] + cd * d[i, 0] * beta_ddot + cd * dd[i, 0] * beta_dot
+    tdd[18], tdd[19], tdd[20] = q[2], q[0], q[1]
+    # M = T^T M_total T, rhs = tau + tau_f - T^T M_total (Tdot thetadot) + T^T W^g (eq. 22-23).
+    m[:] = 0.0
+    for j in range(3):
+        rhs[j] = tau[j]
+    for k in range(21):
+        mk = p[_MT + k]
+        for j in range(3):
+            tkj = tm[k, j] * mk
+            rhs[j] += tm[k, j] * p[_WG + k] - tkj * tdd[k]
+            for ll in range(j, 3):
+                m[j, ll] += tkj * tm[k, ll]
+    m[1, 0], m[2, 0], m[2, 1] = m[0, 1], m[0, 2], m[1, 2]
+    if p[_FRICTION_ON] != 0.0:
+        rows[:] = 0.0
+        for i in range(3):
+            rows[i, i] = 1.0  # actuated joint rate theta_i
+        _joint_friction(rows, theta_dot, p[_AV], p[_AC], p[_SMOOTH], rhs)
+        for i in range(3):
+            for j in range(3):
+                rows[i, j] = beta[i, j] - (1.0 if i == j else 0.0)  # elbow rate beta_i - theta_i
+        _joint_friction(rows, theta_dot, p[_PV], p[_PC], p[_SMOOTH], rhs)
+        for i in range(3):
+            for j in range(3):
+                rows[i, j] = jm[2, j] - beta[i, j]  # platform joint rate phi - beta_i
+        _joint_friction(rows, theta_dot, p[_PV], p[_PC], p[_SMOOTH], rhs)
+    if not _lu3(m, piv):
+        return PARALLEL_SINGULAR
+    _lu_solve3(m, piv, rhs)
+    out[:] = rhs
+    return OK
+
+
+@njit(cache=True)
+def forward_dynamics_kernel(p: np.ndarray, theta: np.ndarray, theta_dot: np.ndarray, tau: np.ndarray,
+                            pose: np.ndarray, out: np.ndarray) -> int:
+    """thetaddot for n states, arrays (n, 3); returns -1, or the index of the first singular state."""
+    ws = _workspace()
+    for n in range(theta.shape[0]):
+        if _forward_dynamics(p, theta[n], theta_dot[n], tau[n], pose[n], out[n], ws) != OK:
+            return n
+    return -1
+
+
+@njit(cache=True)
+def rk4_step_kernel(p: np.ndarray, theta: np.ndarray, theta_dot: np.ndarray, pose: np.ndarray, tau: np.ndarray,
+                    dt: float, margin: float) -> tuple[int, np.ndarray, np.ndarray, np.ndarray, float, float]:
+    """One RK4 step (integrate.rk4_step); tau (3, 3) holds the torque at t, t + dt/2, t + dt.
+
+    Returns (status, theta, theta_dot, pose, parallel measure, serial measure) at t + dt.
+    """
+    th_n, thd_n, pose_n = np.empty(3), np.empty(3), np.empty(3)
+    for r in range(3):
+        for j in range(3):
+            if not math.isfinite(tau[r, j]):
+                return BAD_TORQUE, th_n, thd_n, pose_n, math.nan, math.nan
+    ws = _workspace()
+    xd = np.empty(3)
+    status = _task_velocity(p, theta, theta_dot, pose, xd, ws)
+    if status != OK:
+        return status, th_n, thd_n, pose_n, math.nan, math.nan
+    kv, ka = np.zeros((4, 3)), np.zeros((4, 3))  # k_s = (thetadot, thetaddot) of stage s
+    th, thd, guess, pose_s = np.empty(3), np.empty(3), np.empty(3), np.empty(3)
+    for s in range(4):
+        h = 0.0 if s == 0 else (dt if s == 3 else 0.5 * dt)
+        prev = max(s - 1, 0)
+        for j in range(3):
+            th[j] = theta[j] + h * kv[prev, j]
+            thd[j] = theta_dot[j] + h * ka[prev, j]
+            guess[j] = pose[j] + h * xd[j]
+        status = _forward_kinematics(p, th, guess, pose_s, ws)
+        if status == OK:
+            status = _forward_dynamics(p, th, thd, tau[(s + 1) // 2], pose_s, ka[s], ws)
+        if status != OK:
+            return status, th_n, thd_n, pose_n, math.nan, math.nan
+        kv[s] = thd
+    finite = True
+    for j in range(3):
+        th_n[j] = theta[j] + dt / 6.0 * (kv[0, j] + 2 * kv[1, j] + 2 * kv[2, j] + kv[3, j])
+        thd_n[j] = theta_dot[j] + dt / 6.0 * (ka[0, j] + 2 * ka[1, j] + 2 * ka[2, j] + ka[3, j])
+        guess[j] = pose[j] + dt * xd[j]
+        finite = finite and math.isfinite(th_n[j]) and math.isfinite(thd_n[j])
+    if not finite:
+        return NON_FINITE, th_n, thd_n, pose_n, math.nan, math.nan
+    status = _forward_kinematics(p, th_n, guess, pose_n, ws)
+    if status != OK:
+        return status, th_n, thd_n, pose_n, math.nan, math.nan
+    # jacobians.singularity_measures: A scaled to unit distal rows and rotation column / l3; min |B_ii| / (l1 l2).
+    a, d, b, am = ws[0], ws[1], ws[2], ws[3]
+    _legs(p, th_n, pose_n, a, d, b)
+    _parallel_jacobian(d, b, am)
+    serial = math.inf
+    for i in range(3):
+        am[i, 0] /= p[_L2]
+        am[i, 1] /= p[_L2]
+        am[i, 2] = am[i, 2] / p[_L2] * (1.0 / p[_L3])
+        serial = min(serial, abs(a[i, 0] * d[i, 1] - a[i, 1] * d[i, 0]) / (p[_L1] * p[_L2]))
+    parallel = _singular_value_ratio(am)
+    if parallel < margin:
+        status = PARALLEL_MARGIN
+    elif serial < margin:
+        status = SERIAL_MARGIN
+    return status, th_n, thd_n, pose_n, parallel, serial
+
+
+# ---------------------------------------------------------------- Python wrappers
+
+_FK_DIVERGED_MSG = (
+    "forward kinematics did not converge from the previous pose: the mechanism is at or near a "
+    "parallel singularity (or the step was too large to track its assembly mode)"
+)
+_MESSAGES = {
+    FK_SINGULAR: "forward kinematics met a singular parallel Jacobian",
+    FK_DIVERGED: _FK_DIVERGED_MSG,
+    PARALLEL_SINGULAR: "parallel singularity: the parallel Jacobian A is singular",
+}
+
+TorqueInput = np.ndarray | Callable[[float], np.ndarray]
+
+
+def stage_torques(tau: TorqueInput, t: float, dt: float) -> np.ndarray:
+    """The (3, 3) torques at t, t + dt/2, t + dt that rk4_step_kernel takes: tau constant (3,) or a function of t."""
+    if callable(tau):
+        out = np.array([tau(t), tau(t + 0.5 * dt), tau(t + dt)], dtype=float)
+    else:
+        v = np.asarray(tau, dtype=float)
+        if v.shape != (3,):
+            raise ValueError(f"'tau' must have shape (3,) or be a function of t returning one, got {v.shape}")
+        out = np.empty((3, 3))
+        out[:] = v
+    if out.shape != (3, 3):
+        raise ValueError(f"'tau' must return shape (3,) at every stage time, got {out.shape[1:]}")
+    return out
+
+
+def _state_vector(name: str, value: np.ndarray) -> np.ndarray:
+    v = np.asarray(value, dtype=np.float64)
+    if v.shape != (3,):
+        raise ValueError(f"'{name}' must have shape (3,), got {v.shape}")
+    return v
+
+
+def rk4_step(robot: RobotParams, t: float, theta: np.ndarray, theta_dot: np.ndarray, pose: np.ndarray,
+             tau: np.ndarray, dt: float, margin: float) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+    """(theta, theta_dot, pose) one RK4 step after t; tau from `stage_torques`. Errors as integrate.rk4_step's."""
+    status, th, thd, ps, par, ser = rk4_step_kernel(
+        robot_constants(robot), _state_vector("theta", theta), _state_vector("theta_dot", theta_dot),
+        _state_vector("pose", pose), tau, float(dt), float(margin),
+    )
+    if status == OK:
+        return th, thd, ps
+    if status == BAD_TORQUE:
+        raise ValueError(f"'tau' contains NaN or infinite values: {tau!r}")
+    if status == NON_FINITE:
+        raise SingularityError(f"integration produced non-finite values at t = {t + dt:.6g} s")
+    if status in (PARALLEL_MARGIN, SERIAL_MARGIN):
+        kind = "parallel" if status == PARALLEL_MARGIN else "serial"
+        raise SingularityError(
+            f"{kind} singularity reached at t = {t + dt:.6g} s: measures parallel {par:.3g}, "
+            f"serial {ser:.3g} < margin {margin:.3g}; stopping instead of integrating on"
+        )
+    raise SingularityError(_MESSAGES[status])
+
+
+def forward_dynamics(robot: RobotParams, theta: np.ndarray, theta_dot: np.ndarray, tau: np.ndarray,
+                     pose: np.ndarray) -> np.ndarray:
+    """thetaddot (..., 3) as dynamics.forward_dynamics (arguments broadcast), one compiled loop over the states."""
+    args = np.broadcast_arrays(*(as_array(n, v, 3) for n, v in
+                                 (("theta", theta), ("theta_dot", theta_dot), ("tau", tau), ("pose", pose))))
+    shape = args[0].shape
+    flat = [np.ascontiguousarray(v.reshape(-1, 3)) for v in args]
+    out = np.empty_like(flat[0])
+    bad = forward_dynamics_kernel(robot_constants(robot), *flat, out)
+    if bad >= 0:
+        raise SingularityError(f"{_MESSAGES[PARALLEL_SINGULAR]} (state {bad} of the batch)")
+    return out.reshape(shape)

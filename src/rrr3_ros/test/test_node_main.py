@@ -1,0 +1,130 @@
+"""run_node in real background processes: one signal ends it cleanly, errors are one line."""
+
+from __future__ import annotations
+
+import os
+import signal
+import subprocess
+import sys
+import time
+from pathlib import Path
+
+import pytest
+from rrr3_ros.launch import NodeProcess, isolated_env
+from rrr3_ros.node_main import READY_TEXT
+
+TINY = Path(__file__).with_name("tiny_node.py")
+EXIT_BOUND_S = 1.0
+
+
+@pytest.fixture(scope="module")
+def env() -> dict[str, str]:
+    return isolated_env()
+
+
+def _start(tmp_path: Path, tag: str, env: dict[str, str], **params) -> NodeProcess:
+    params.setdefault("marker", str(tmp_path / f"{tag}.marker"))
+    return NodeProcess(
+        [sys.executable, TINY], tmp_path / f"{tag}.log", parameters=params, env=env
+    )
+
+
+def _signal_and_time(nodes: list[NodeProcess], sig: int) -> list[tuple[float, int]]:
+    """Signal each ready node once; (seconds to exit, status) per node."""
+    for node in nodes:
+        node.wait_for_log(READY_TEXT)
+    out = []
+    for node in nodes:
+        t0 = time.monotonic()
+        node.send_signal(sig)
+        try:
+            status = node.wait(timeout=5.0)
+        except subprocess.TimeoutExpired:
+            status = None
+        out.append((time.monotonic() - t0, status))
+    return out
+
+
+@pytest.mark.parametrize("executor", ["single", "events"])
+@pytest.mark.parametrize("sig", [signal.SIGINT, signal.SIGTERM])
+def test_one_signal_exits_zero_within_bound(tmp_path, env, executor, sig):
+    nodes = [
+        _start(tmp_path, f"n{i}", env | {"RRR3_EXECUTOR": executor}) for i in range(3)
+    ]
+    try:
+        results = _signal_and_time(nodes, sig)
+    finally:
+        for node in nodes:
+            node.stop(timeout=1.0)
+    for (elapsed, status), node in zip(results, nodes, strict=True):
+        assert status == 0, node.log_tail()
+        assert elapsed < EXIT_BOUND_S, f"{elapsed:.2f} s to exit after {sig!r}"
+    # on_shutdown ran, after the timer had ticked.
+    for i in range(3):
+        marker = tmp_path / f"n{i}.marker"
+        assert marker.read_text().startswith("ticks=")
+        assert int(marker.read_text().split("=")[1]) > 0
+
+
+def test_sigint_reaches_a_node_started_in_background_by_a_shell(tmp_path, env):
+    # A non-interactive shell starts '&' jobs with SIGINT ignored; run_node must still react.
+    pid_file = tmp_path / "pid"
+    log = tmp_path / "bg.log"
+    marker = tmp_path / "bg.marker"
+    cmd = (
+        f"'{sys.executable}' '{TINY}' --ros-args -p marker:='\"{marker}\"' "
+        f"</dev/null >'{log}' 2>&1 & echo $! > '{pid_file}'; wait $!; echo $? > '{pid_file}.rc'"
+    )
+    shell = subprocess.Popen(["sh", "-c", cmd], env=env, stdin=subprocess.DEVNULL)
+    try:
+        deadline = time.monotonic() + 10.0
+        while READY_TEXT not in (log.read_text() if log.exists() else ""):
+            assert time.monotonic() < deadline, log.read_text() if log.exists() else "no log"
+            time.sleep(0.02)
+        pid = int(pid_file.read_text())
+        t0 = time.monotonic()
+        os.kill(pid, signal.SIGINT)
+        shell.wait(timeout=5.0)
+        elapsed = time.monotonic() - t0
+    finally:
+        if shell.poll() is None:
+            shell.kill()
+            shell.wait()
+    assert (tmp_path / "pid.rc").read_text().strip() == "0", log.read_text()
+    assert elapsed < EXIT_BOUND_S
+    assert marker.exists()
+
+
+def test_request_exit_ends_the_process_with_its_code(tmp_path, env):
+    with _start(tmp_path, "req", env, exit_after=5, exit_code=3) as node:
+        status = node.wait(timeout=10.0)
+    assert status == 3, node.log_tail()
+    assert (tmp_path / "req.marker").read_text() == "ticks=5\n"
+
+
+def test_bad_parameter_gives_one_line_and_status_2(tmp_path, env):
+    with _start(tmp_path, "bad", env, period=-1.0) as node:
+        status = node.wait(timeout=10.0)
+    text = node.log_text()
+    assert status == 2
+    assert "Traceback" not in text
+    lines = [ln for ln in text.splitlines() if ln.strip()]
+    assert len(lines) == 1, text
+    assert "error" in lines[0] and "'period'" in lines[0] and "-1.0" in lines[0]
+    assert not (tmp_path / "bad.marker").exists()
+
+
+def test_unknown_executor_is_refused_by_name(tmp_path, env):
+    with _start(tmp_path, "exe", env | {"RRR3_EXECUTOR": "turbo"}) as node:
+        status = node.wait(timeout=10.0)
+    assert status == 2
+    assert "RRR3_EXECUTOR='turbo'" in node.log_text()
+    assert "Traceback" not in node.log_text()
+
+
+def test_exception_in_callback_runs_shutdown_hook_and_gives_status_1(tmp_path, env):
+    with _start(tmp_path, "fail", env, fail_after=3) as node:
+        status = node.wait(timeout=10.0)
+    assert status == 1
+    assert "failing on purpose at tick 3" in node.log_text()
+    assert (tmp_path / "fail.marker").read_text() == "ticks=3\n"

@@ -1,0 +1,153 @@
+"""The emulated robot: dynamics integrated at the physics step, a zero-order-held actuator torque,
+disturbances, payload changes and the sensors, sampled once per control period (no rclpy import).
+
+Timing of one control period [t_k, t_k+1):
+- `sample()` at t_k returns what the sensors read: encoder angle and velocity at t_k, the actuator
+  torque being applied at t_k (the command held since t_k-1: a force/current sensor does not see the
+  disturbance) and the accelerometer's thetaddot(t_k) under that torque plus the disturbance at t_k.
+- `step(tau_cmd)` saturates the command, holds it over the period and integrates RK4 substeps of
+  `physics_dt`, the disturbance evaluated at every RK4 stage time.
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass, field
+
+import numpy as np
+from rrr3_model.dynamics import forward_dynamics
+from rrr3_model.integrate import DEFAULT_MARGIN, State, make_state, rk4_step
+from rrr3_model.kinematics import DEFAULT_MODE, as_array, inverse_kinematics
+from rrr3_model.params import RobotParams
+
+from rrr3_sim.disturbances import Disturbance, NoDisturbance
+from rrr3_sim.sensors import SensorSuite
+
+
+@dataclass(frozen=True)
+class PayloadChange:
+    """At `time` the platform carries `mass`, `inertia` (replacing the previous payload)."""
+
+    time: float
+    mass: float
+    inertia: float
+
+
+@dataclass(frozen=True)
+class PlantConfig:
+    control_period: float = 1e-3  # s, one sample/command exchange
+    physics_dt: float = 1e-3  # s, RK4 step; must divide control_period
+    torque_limit: float = 100.0  # N m, actuator saturation per joint
+    initial_pose: tuple[float, float, float] = (0.5, 0.2887, 0.0)
+    working_mode: tuple[int, int, int] = DEFAULT_MODE
+    singularity_margin: float = DEFAULT_MARGIN
+    payload_changes: tuple[PayloadChange, ...] = field(default_factory=tuple)
+
+    def __post_init__(self) -> None:
+        if not (self.control_period > 0 and np.isfinite(self.control_period)):
+            raise ValueError(f"'control_period' must be > 0, got {self.control_period!r}")
+        if not (self.physics_dt > 0 and np.isfinite(self.physics_dt)):
+            raise ValueError(f"'physics_dt' must be > 0, got {self.physics_dt!r}")
+        n = self.control_period / self.physics_dt
+        if abs(n - round(n)) > 1e-9 or round(n) < 1:
+            raise ValueError(
+                f"'physics_dt' = {self.physics_dt} must divide 'control_period' = {self.control_period}"
+            )
+        if not self.torque_limit > 0:
+            raise ValueError(f"'torque_limit' must be > 0, got {self.torque_limit!r}")
+
+    @property
+    def substeps(self) -> int:
+        return round(self.control_period / self.physics_dt)
+
+
+@dataclass(frozen=True)
+class PlantSample:
+    """One control-rate sample: what the sensors read and the truth beside it (for analysis only)."""
+
+    t: float
+    position: np.ndarray
+    velocity: np.ndarray
+    effort: np.ndarray
+    acceleration: np.ndarray
+    true_position: np.ndarray
+    true_velocity: np.ndarray
+    true_effort: np.ndarray
+    true_acceleration: np.ndarray
+    disturbance: np.ndarray
+    pose: np.ndarray
+
+
+class Plant:
+    """The robot and its sensors; `state` is the true state."""
+
+    def __init__(self, robot: RobotParams, config: PlantConfig, disturbance: Disturbance | None = None,
+                 sensors: SensorSuite | None = None) -> None:
+        self.config = config
+        self._base_robot = robot
+        self.disturbance = disturbance if disturbance is not None else NoDisturbance()
+        self.sensors = sensors if sensors is not None else SensorSuite({}, config.control_period, seed=0)
+        self._payloads = sorted(config.payload_changes, key=lambda p: p.time)
+        pose = np.asarray(config.initial_pose, dtype=float)
+        theta = inverse_kinematics(robot, pose, config.working_mode)
+        self.robot = self._robot_at(0.0)
+        self.state: State = make_state(self.robot, 0.0, theta, np.zeros(3), pose)
+        self.applied = np.zeros(3)  # actuator torque held since the last command
+        self.steps = 0
+        self.sensors.reset({"position": theta, "velocity": np.zeros(3), "effort": np.zeros(3),
+                            "acceleration": np.zeros(3)})
+
+    def _robot_at(self, t: float) -> RobotParams:
+        robot = self._base_robot
+        for change in self._payloads:
+            if change.time <= t:
+                robot = robot.with_payload(change.mass, change.inertia)
+        return robot
+
+    @property
+    def time(self) -> float:
+        return self.state.t
+
+    def sample(self) -> PlantSample:
+        """Read the sensors at the current time (call once per control period, before `step`)."""
+        s = self.state
+        d = np.asarray(self.disturbance(s.t), dtype=float)
+        qdd = forward_dynamics(self.robot, s.theta, s.theta_dot, self.applied + d, s.pose)
+        true = {"position": s.theta, "velocity": s.theta_dot, "effort": self.applied, "acceleration": qdd}
+        meas = self.sensors.sample(true)
+        return PlantSample(
+            t=s.t, position=meas["position"], velocity=meas["velocity"], effort=meas["effort"],
+            acceleration=meas["acceleration"], true_position=s.theta.copy(), true_velocity=s.theta_dot.copy(),
+            true_effort=self.applied.copy(), true_acceleration=qdd, disturbance=d, pose=s.pose.copy(),
+        )
+
+    def saturate(self, tau_cmd: np.ndarray) -> np.ndarray:
+        lim = self.config.torque_limit
+        return np.clip(tau_cmd, -lim, lim)
+
+    def step(self, tau_cmd: np.ndarray) -> State:
+        """Hold `tau_cmd` (saturated) for one control period; raises SingularityError at the margin."""
+        tau = self.saturate(as_array("tau_cmd", tau_cmd, 3))
+        if tau.shape != (3,):
+            raise ValueError(f"'tau_cmd' must have 3 elements, got shape {tau.shape}")
+        self.applied = tau
+        k0 = self.steps * self.config.substeps
+        h = self.config.physics_dt
+        for j in range(self.config.substeps):
+            # Time from the step count, not by accumulation, so ROS and offline runs agree exactly.
+            t0 = (k0 + j) * h
+            self.robot = self._robot_at(t0)
+            s = State(t0, self.state.theta, self.state.theta_dot, self.state.pose)
+
+            def total(t: float, _tau: np.ndarray = tau) -> np.ndarray:
+                return _tau + self.disturbance(t)
+
+            self.state = rk4_step(self.robot, s, total, h, self.config.singularity_margin)
+        self.steps += 1
+        self.state = State(self.steps * self.config.control_period, self.state.theta, self.state.theta_dot,
+                           self.state.pose)
+        self.robot = self._robot_at(self.state.t)
+        return self.state
+
+    def safe_stop(self) -> None:
+        """The documented safe state: actuator torque zero (the plant keeps integrating passively)."""
+        self.applied = np.zeros(3)
