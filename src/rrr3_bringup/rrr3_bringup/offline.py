@@ -75,14 +75,17 @@ def run_offline(setup: ScenarioSetup, n_samples: int | None = None) -> RunData:
         "disturbance", "q_star")}
     t = np.full(n, np.nan)
     status, message, last = "completed", "", n
+    # Setpoints for every sample in one vectorised call, at the times trajectory_node reads from the
+    # /clock stamps (t_k = k * period, through the nanosecond wire format).
+    period = setup.plant.config.control_period
+    sps = traj.sample_many(np.array([wire_time(k * period) for k in range(n)]))
     for k in range(n):
         s = plant.sample()
-        sp = traj.sample(wire_time(s.t))  # as trajectory_node reads it from the /clock stamp
-        out = ctrl.step(JointSetpoint(sp.q, sp.qd, sp.qdd),
-                        JointMeasurement(s.position, s.velocity, s.effort, s.acceleration))
+        sp = JointSetpoint(sps.q[k], sps.qd[k], sps.qdd[k])
+        out = ctrl.step(sp, JointMeasurement(s.position, s.velocity, s.effort, s.acceleration))
         t[k] = s.t
-        row = {"q_des": sp.q, "qd_des": sp.qd, "q": s.position, "qd": s.velocity, "effort": s.effort,
-               "acceleration": s.acceleration, "pose_des": sp.pose, "pose": s.pose, "tau_cmd": out.tau_cmd,
+        row = {"q_des": sps.q[k], "qd_des": sps.qd[k], "q": s.position, "qd": s.velocity, "effort": s.effort,
+               "acceleration": s.acceleration, "pose_des": sps.pose[k], "pose": s.pose, "tau_cmd": out.tau_cmd,
                "disturbance": s.disturbance, "q_star": out.q_star}
         for key, v in row.items():
             log[key][k] = v

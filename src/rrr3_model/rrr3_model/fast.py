@@ -31,13 +31,13 @@ from rrr3_model.params import RobotParams
 # Layout of the packed robot constants (`robot_constants`), indices into one float64 vector.
 _O = 0  # base joints O_i, (3, 2) row-major, eq. 7
 _L1, _L2, _L3 = 6, 7, 8  # link lengths
-_PJA = 9  # platform_joint_angles phi_i - phi (3), eq. 6
-_MT = 12  # diagonal of M_total (21), eq. 19 and 21
-_WG = 33  # gravity wrench W^g (21), eq. 18
-_CP, _CD = 54, 55  # CoM distance / link length, proximal and distal
-_AV, _AC, _PV, _PC, _SMOOTH = 56, 57, 58, 59, 60  # friction coefficients (params.Friction)
-_FRICTION_ON = 61  # 1.0 when any friction coefficient is non-zero
-_N_CONSTANTS = 62
+_COS_PJA, _SIN_PJA = 9, 12  # cos and sin of platform_joint_angles phi_i - phi (3 each), eq. 6
+_MT = 15  # diagonal of M_total (21), eq. 19 and 21
+_WG = 36  # gravity wrench W^g (21), eq. 18
+_CP, _CD = 57, 58  # CoM distance / link length, proximal and distal
+_AV, _AC, _PV, _PC, _SMOOTH = 59, 60, 61, 62, 63  # friction coefficients (params.Friction)
+_FRICTION_ON = 64  # 1.0 when any friction coefficient is non-zero
+_N_CONSTANTS = 65
 
 # Kernel status codes (0 is success).
 OK = 0
@@ -57,7 +57,8 @@ def _pack(robot: RobotParams) -> np.ndarray:
     p = np.zeros(_N_CONSTANTS)
     p[_O:_O + 6] = robot.base_joints.ravel()
     p[_L1], p[_L2], p[_L3] = robot.l1, robot.l2, robot.l3
-    p[_PJA:_PJA + 3] = robot.platform_joint_angles
+    p[_COS_PJA:_COS_PJA + 3] = np.cos(robot.platform_joint_angles)
+    p[_SIN_PJA:_SIN_PJA + 3] = np.sin(robot.platform_joint_angles)
     p[_MT:_MT + 21] = mass_matrix_total(robot)
     p[_WG:_WG + 21] = gravity_wrench(robot)
     p[_CP], p[_CD] = robot.proximal.com / robot.l1, robot.distal.com / robot.l2
@@ -96,7 +97,7 @@ def _workspace() -> Work:
         np.empty((3, 2)), np.empty((3, 2)), np.empty((3, 2)),  # a_i, d_i, b_i
         np.empty((3, 3)), np.empty(3, np.int64),  # LU factors of A (or of M, the Newton Jacobian), pivots
         np.empty((3, 3)), np.empty((3, 2, 3)), np.empty((3, 3)),  # J = A^-1 B, Rel_i, beta rows
-        np.empty((21, 3)), np.empty(21), np.empty((3, 3)), np.empty((3, 3)),  # T, Tdot thetadot, M, friction rows
+        np.empty((2, 3)), np.empty((3, 3)), np.empty((3, 3)),  # v rows of a distal link's T_j, M, friction rows
         np.empty(3), np.empty((3, 2)), np.empty(3), np.empty(3),  # xdot, d_dot_i, Jdot thetadot, rhs / residual
     )
 
@@ -170,16 +171,28 @@ def _singular_value_ratio(m: np.ndarray) -> float:
 # ---------------------------------------------------------------- kinematics
 
 @njit(cache=True)
+def _proximal(p: np.ndarray, theta: np.ndarray, a: np.ndarray) -> None:
+    """a_i = A_i - O_i = l1 u(theta_i), (3, 2)."""
+    for i in range(3):
+        a[i, 0], a[i, 1] = p[_L1] * math.cos(theta[i]), p[_L1] * math.sin(theta[i])
+
+
+@njit(cache=True)
+def _distal(p: np.ndarray, pose: np.ndarray, a: np.ndarray, d: np.ndarray, b: np.ndarray) -> None:
+    """b_i = B_i - C = -l3 u(phi + phi_i - phi) (eq. 4-6) and d_i = B_i - A_i, (3, 2); u by the angle-sum rule."""
+    c, s = math.cos(pose[2]), math.sin(pose[2])
+    for i in range(3):
+        ci, si = p[_COS_PJA + i], p[_SIN_PJA + i]
+        b[i, 0], b[i, 1] = -p[_L3] * (c * ci - s * si), -p[_L3] * (s * ci + c * si)
+        d[i, 0] = (pose[0] + b[i, 0]) - (p[_O + 2 * i] + a[i, 0])
+        d[i, 1] = (pose[1] + b[i, 1]) - (p[_O + 2 * i + 1] + a[i, 1])
+
+
+@njit(cache=True)
 def _legs(p: np.ndarray, theta: np.ndarray, pose: np.ndarray, a: np.ndarray, d: np.ndarray, b: np.ndarray) -> None:
     """a_i = A_i - O_i, d_i = B_i - A_i, b_i = B_i - C (jacobians.leg_geometry), each (3, 2); eq. 4-7."""
-    for i in range(3):
-        ox, oy = p[_O + 2 * i], p[_O + 2 * i + 1]
-        ax, ay = ox + p[_L1] * math.cos(theta[i]), oy + p[_L1] * math.sin(theta[i])
-        phi_i = pose[2] + p[_PJA + i]
-        bx, by = pose[0] - p[_L3] * math.cos(phi_i), pose[1] - p[_L3] * math.sin(phi_i)
-        a[i, 0], a[i, 1] = ax - ox, ay - oy
-        d[i, 0], d[i, 1] = bx - ax, by - ay
-        b[i, 0], b[i, 1] = bx - pose[0], by - pose[1]
+    _proximal(p, theta, a)
+    _distal(p, pose, a, d, b)
 
 
 @njit(cache=True)
@@ -193,10 +206,11 @@ def _parallel_jacobian(d: np.ndarray, b: np.ndarray, am: np.ndarray) -> None:
 @njit(cache=True)
 def _forward_kinematics(p: np.ndarray, theta: np.ndarray, guess: np.ndarray, pose: np.ndarray, ws: Work) -> int:
     """Branch-tracking FK into `pose`: Newton on 1/2 (|d_i|^2 - l2^2) = 0 from `guess` (kinematics._newton_pose)."""
-    a, d, b, jac, piv, f = ws[0], ws[1], ws[2], ws[3], ws[4], ws[15]
+    a, d, b, jac, piv, f = ws[0], ws[1], ws[2], ws[3], ws[4], ws[14]
     pose[:] = guess
+    _proximal(p, theta, a)
     for it in range(_FK_ITERS + 1):
-        _legs(p, theta, pose, a, d, b)
+        _distal(p, pose, a, d, b)
         closed = True
         for i in range(3):
             f[i] = 0.5 * (d[i, 0] ** 2 + d[i, 1] ** 2 - p[_L2] ** 2)
@@ -243,10 +257,26 @@ def _joint_friction(rows: np.ndarray, theta_dot: np.ndarray, viscous: float, cou
 
 
 @njit(cache=True)
+def _add_body(p: np.ndarray, j: int, w: np.ndarray, vx: np.ndarray, vy: np.ndarray, tdd_w: float, tdd_x: float,
+              tdd_y: float, m: np.ndarray, rhs: np.ndarray) -> None:
+    """Body j's share of eq. 22: m += T_j^T M_j T_j (upper triangle), rhs += T_j^T (W_j^g - M_j Tdot_j thetadot).
+
+    w, vx, vy are the rows of T_j; tdd_* the entries of Tdot_j thetadot.
+    """
+    inertia, mass = p[_MT + 3 * j], p[_MT + 3 * j + 1]
+    fw = p[_WG + 3 * j] - inertia * tdd_w
+    fx, fy = p[_WG + 3 * j + 1] - mass * tdd_x, p[_WG + 3 * j + 2] - mass * tdd_y
+    for r in range(3):
+        rhs[r] += w[r] * fw + vx[r] * fx + vy[r] * fy
+        for c in range(r, 3):
+            m[r, c] += inertia * w[r] * w[c] + mass * (vx[r] * vx[c] + vy[r] * vy[c])
+
+
+@njit(cache=True)
 def _forward_dynamics(p: np.ndarray, theta: np.ndarray, theta_dot: np.ndarray, tau: np.ndarray, pose: np.ndarray,
                       out: np.ndarray, ws: Work) -> int:
     """thetaddot = M^-1 (tau + tau_f - C thetadot - G) (eq. 22-23) into `out`; dynamics._rates/_assemble in loops."""
-    a, d, b, lu, piv, jm, rel, beta, tm, tdd, m, rows, xd, dd, q, rhs = ws
+    a, d, b, lu, piv, jm, rel, beta, vrows, m, rows, xd, dd, q, rhs = ws
     _legs(p, theta, pose, a, d, b)
     _parallel_jacobian(d, b, lu)
     if not _lu3(lu, piv):
@@ -269,21 +299,6 @@ def _forward_dynamics(p: np.ndarray, theta: np.ndarray, theta_dot: np.ndarray, t
                 ry -= a[i, 0]
             rel[i, 0, j], rel[i, 1, j] = rx, ry
             beta[i, j] = (-d[i, 1] * rx + d[i, 0] * ry) / l2sq
-    # T: rows (omega, v_x, v_y) of proximal 1-3, distal 1-3, platform (dynamics._twist_shape).
-    tm[:] = 0.0
-    for i in range(3):
-        tm[3 * i, i] = 1.0
-        tm[3 * i + 1, i] = -cp * a[i, 1]
-        tm[3 * i + 2, i] = cp * a[i, 0]
-        k = 9 + 3 * i
-        for j in range(3):
-            tm[k, j] = beta[i, j]
-            tm[k + 1, j] = -cd * d[i, 1] * beta[i, j]
-            tm[k + 2, j] = cd * d[i, 0] * beta[i, j]
-        tm[k + 1, i] -= a[i, 1]
-        tm[k + 2, i] += a[i, 0]
-    for j in range(3):
-        tm[18, j], tm[19, j], tm[20, j] = jm[2, j], jm[0, j], jm[1, j]
     # xdot, d_dot_i, and Jdot thetadot = A^-1 (Bdot thetadot - Adot xdot) (dynamics._twist_shape_dot).
     for r in range(3):
         xd[r] = jm[r, 0] * theta_dot[0] + jm[r, 1] * theta_dot[1] + jm[r, 2] * theta_dot[2]
@@ -296,32 +311,36 @@ def _forward_dynamics(p: np.ndarray, theta: np.ndarray, theta_dot: np.ndarray, t
         bd_dot = adx * d[i, 1] - ady * d[i, 0] + a[i, 0] * dd[i, 1] - a[i, 1] * dd[i, 0]
         q[i] = bd_dot * theta_dot[i] - (dd[i, 0] * xd[0] + dd[i, 1] * xd[1] + am_dot_rot * xd[2])
     _lu_solve3(lu, piv, q)
-    # Tdot thetadot, body by body.
-    tdd[:] = 0.0
-    for i in range(3):
-        w2 = theta_dot[i] ** 2
-        tdd[3 * i + 1], tdd[3 * i + 2] = -cp * w2 * a[i, 0], -cp * w2 * a[i, 1]
-        # Rel_dot_i thetadot = Jdot thetadot [:2] + E b_dot phidot + E b_i (Jdot thetadot)[2] + theta_i_dot^2 a_i
-        rdx = q[0] - xd[2] * xd[2] * b[i, 0] - b[i, 1] * q[2] + w2 * a[i, 0]
-        rdy = q[1] - xd[2] * xd[2] * b[i, 1] + b[i, 0] * q[2] + w2 * a[i, 1]
-        beta_ddot = (-d[i, 1] * rdx + d[i, 0] * rdy) / l2sq  # Tdot row of omega_i, times thetadot
-        beta_dot = (-d[i, 1] * dd[i, 0] + d[i, 0] * dd[i, 1]) / l2sq
-        k = 9 + 3 * i
-        tdd[k] = beta_ddot
-        tdd[k + 1] = -w2 * a[i, 0] - cd * d[i, 1] * beta_ddot - cd * dd[i, 1] * beta_dot
-        tdd[k + 2] = -w2 * a[i, 1] + cd * d[i, 0] * beta_ddot + cd * dd[i, 0] * beta_dot
-    tdd[18], tdd[19], tdd[20] = q[2], q[0], q[1]
-    # M = T^T M_total T, rhs = tau + tau_f - T^T M_total (Tdot thetadot) + T^T W^g (eq. 22-23).
+    # Body by body (dynamics._assemble order): M = sum_j T_j^T M_j T_j and
+    # rhs = tau - sum_j T_j^T (M_j Tdot_j thetadot - W_j^g) (eq. 22), T_j the rows (omega, v_x, v_y) of body j.
     m[:] = 0.0
     for j in range(3):
         rhs[j] = tau[j]
-    for k in range(21):
-        mk = p[_MT + k]
+    for i in range(3):
+        # Proximal link i: T_j = [e_i; cp E a_i e_i^T], Tdot_j thetadot = (0, -cp theta_i_dot^2 a_i).
+        w2 = theta_dot[i] ** 2
+        tx, ty = -cp * a[i, 1], cp * a[i, 0]
+        mass = p[_MT + 3 * i + 1]
+        m[i, i] += p[_MT + 3 * i] + mass * (tx * tx + ty * ty)
+        rhs[i] += tx * (p[_WG + 3 * i + 1] + mass * cp * w2 * a[i, 0]) + ty * (p[_WG + 3 * i + 2] + mass * cp * w2 * a[i, 1])
+    for i in range(3):
+        # Distal link i: omega row beta_i, v rows KA_i + cd E d_i beta_i^T; Tdot_j thetadot from
+        # Rel_dot_i thetadot = (Jdot thetadot)[:2] + phidot E b_dot_i + (Jdot thetadot)[2] E b_i + theta_i_dot^2 a_i.
+        w2 = theta_dot[i] ** 2
         for j in range(3):
-            tkj = tm[k, j] * mk
-            rhs[j] += tm[k, j] * p[_WG + k] - tkj * tdd[k]
-            for ll in range(j, 3):
-                m[j, ll] += tkj * tm[k, ll]
+            vrows[0, j] = -cd * d[i, 1] * beta[i, j]
+            vrows[1, j] = cd * d[i, 0] * beta[i, j]
+        vrows[0, i] -= a[i, 1]
+        vrows[1, i] += a[i, 0]
+        rdx = q[0] - xd[2] * xd[2] * b[i, 0] - b[i, 1] * q[2] + w2 * a[i, 0]
+        rdy = q[1] - xd[2] * xd[2] * b[i, 1] + b[i, 0] * q[2] + w2 * a[i, 1]
+        beta_ddot = (-d[i, 1] * rdx + d[i, 0] * rdy) / l2sq  # omega row of Tdot, times thetadot
+        beta_dot = (-d[i, 1] * dd[i, 0] + d[i, 0] * dd[i, 1]) / l2sq
+        tdx = -w2 * a[i, 0] - cd * d[i, 1] * beta_ddot - cd * dd[i, 1] * beta_dot
+        tdy = -w2 * a[i, 1] + cd * d[i, 0] * beta_ddot + cd * dd[i, 0] * beta_dot
+        _add_body(p, 3 + i, beta[i], vrows[0], vrows[1], beta_ddot, tdx, tdy, m, rhs)
+    # Platform: T_j = [J_2; J_0; J_1], Tdot_j thetadot = Jdot thetadot.
+    _add_body(p, 6, jm[2], jm[0], jm[1], q[2], q[0], q[1], m, rhs)
     m[1, 0], m[2, 0], m[2, 1] = m[0, 1], m[0, 2], m[1, 2]
     if p[_FRICTION_ON] != 0.0:
         rows[:] = 0.0

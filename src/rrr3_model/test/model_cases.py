@@ -6,7 +6,7 @@ Reachability is decided here from the geometry (|O_i B_i| <= l1 + l2), not by ca
 from __future__ import annotations
 
 import numpy as np
-from rrr3_model.jacobians import singularity_measures
+from rrr3_model.jacobians import SingularityMeasures, singularity_measures
 from rrr3_model.kinematics import DEFAULT_MODE, WorkingMode, inverse_kinematics
 from rrr3_model.params import RobotParams
 
@@ -115,3 +115,22 @@ def singularity_free_radius(
     bad_circle = np.flatnonzero(worst.reshape(rr.shape).min(axis=1) < margin)
     first_bad = int(bad_circle[0]) if bad_circle.size else len(radii)
     return float(radii[first_bad - 1]) if first_bad > 0 else 0.0
+
+
+def measures_at(robot: RobotParams, pose: np.ndarray, mode: WorkingMode = DEFAULT_MODE) -> SingularityMeasures:
+    """Singularity measures at a pose in a working mode (the IK supplies theta)."""
+    pose = np.asarray(pose, dtype=float)
+    return singularity_measures(robot, pose, inverse_kinematics(robot, pose, mode))
+
+
+def stretched_configuration(robot: RobotParams) -> tuple[np.ndarray, np.ndarray]:
+    """(pose, theta) with leg 1 exactly stretched (theta_1 along O_1 B_1, a serial singularity), legs 2, 3 by IK.
+
+    The IK itself refuses |O_1 B_1| = l1 + l2 to round-off, so theta_1 is set from the geometry.
+    """
+    pose = stretched_leg_pose(robot, 1.0)
+    theta = inverse_kinematics(robot, stretched_leg_pose(robot, 1.0 - 1e-12))
+    a1 = robot.platform_joint_angles[0]
+    b1 = pose[:2] - robot.l3 * np.array([np.cos(a1), np.sin(a1)]) - robot.base_joints[0]
+    theta[0] = np.arctan2(b1[1], b1[0])
+    return pose, theta

@@ -15,7 +15,7 @@ from dataclasses import dataclass, field
 
 import numpy as np
 from rrr3_model.dynamics import forward_dynamics
-from rrr3_model.integrate import DEFAULT_MARGIN, State, make_state, rk4_step
+from rrr3_model.integrate import DEFAULT_MARGIN, State, make_state, resolve_backend, rk4_step
 from rrr3_model.kinematics import DEFAULT_MODE, as_array, inverse_kinematics
 from rrr3_model.params import RobotParams
 
@@ -111,7 +111,12 @@ class Plant:
         """Read the sensors at the current time (call once per control period, before `step`)."""
         s = self.state
         d = np.asarray(self.disturbance(s.t), dtype=float)
-        qdd = forward_dynamics(self.robot, s.theta, s.theta_dot, self.applied + d, s.pose)
+        if resolve_backend() == "numba":
+            from rrr3_model import fast  # the integrator's compiled dynamics: 200 us of numpy overhead saved
+
+            qdd = fast.forward_dynamics(self.robot, s.theta, s.theta_dot, self.applied + d, s.pose)
+        else:
+            qdd = forward_dynamics(self.robot, s.theta, s.theta_dot, self.applied + d, s.pose)
         true = {"position": s.theta, "velocity": s.theta_dot, "effort": self.applied, "acceleration": qdd}
         meas = self.sensors.sample(true)
         return PlantSample(
@@ -147,6 +152,10 @@ class Plant:
                            self.state.pose)
         self.robot = self._robot_at(self.state.t)
         return self.state
+
+    def warm_up(self) -> None:
+        """One throw-away step of the integrator (JIT compilation happens here, not in the loop)."""
+        rk4_step(self.robot, self.state, np.zeros(3), self.config.physics_dt, self.config.singularity_margin)
 
     def safe_stop(self) -> None:
         """The documented safe state: actuator torque zero (the plant keeps integrating passively)."""

@@ -50,6 +50,7 @@ class PlantNode(RunnableNode):
         p = declare_params(self, PLANT_PARAMS)
         self.setup = plant_setup(p)
         self.plant = self.setup.make_plant()
+        self.plant.warm_up()  # compile the integrator now, not inside the first control period
         self.names = list(p["joint_names"])  # type: ignore[arg-type]
         self.lockstep = p["timing_mode"] == "lockstep"
         self.timeout = float(p["command_timeout"])  # type: ignore[arg-type]
@@ -156,10 +157,11 @@ class PlantNode(RunnableNode):
                 self.publish_sample()
             return
         if self.state == "RUNNING":
-            if self.commands == 0 and now - self.last_sample_wall > RESEND_AFTER_S:
-                self.publish_sample()  # the first sample may have gone out before every reader matched
-            elif now - self.last_command_wall > self.timeout:
-                self.enter_safe_stop(now)
+            if self.commands == 0:
+                if now - self.last_sample_wall > RESEND_AFTER_S:
+                    self.publish_sample()  # the first sample may have gone out before every reader matched
+            elif now - self.last_sample_wall > self.timeout:
+                self.enter_safe_stop(now - self.last_sample_wall)  # the sample stays unanswered
         elif self.state == "SAFE_STOP" and now - self.last_sample_wall > SAFE_REPUBLISH_S:
             self.publish_sample()
 
@@ -171,14 +173,14 @@ class PlantNode(RunnableNode):
             self.publish_sample()
             return
         if self.state == "RUNNING" and now - self.last_command_wall > self.timeout:
-            self.enter_safe_stop(now)
+            self.enter_safe_stop(now - self.last_command_wall)
         if self.state == "RUNNING":
             self.advance(self.latest)
         elif self.state == "SAFE_STOP" and now - self.last_sample_wall > SAFE_REPUBLISH_S:
             self.publish_sample()
 
-    def enter_safe_stop(self, now: float) -> None:
-        why = f"no valid command for {now - self.last_command_wall:.3f} s (timeout {self.timeout} s)"
+    def enter_safe_stop(self, silent_s: float) -> None:
+        why = f"no valid command for {silent_s:.3f} s (timeout {self.timeout} s)"
         self.get_logger().error(f"SAFE_STOP: {why}: zero torque, brakes on")
         self.plant.safe_stop()
         self.plant.state = type(self.plant.state)(self.plant.state.t, self.plant.state.theta,
