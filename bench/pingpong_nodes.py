@@ -1,8 +1,9 @@
 """Bare two-process lockstep ping-pong with the rrr3 suite's messages, for bench_lockstep.py.
 
 ``python bench/pingpong_nodes.py {ping,pong} --set {pair,plant} [--ros-args ...]``. Both nodes run
-under ``rrr3_ros.node_main.run_node`` pinned to the SingleThreadedExecutor (the suite's spin_once
-loop). Messages are built once and only their stamps change, so the rate is transport + executor:
+under ``rrr3_ros.node_main.run_node``, the suite's spin_once loop, with its executor choice
+($RRR3_EXECUTOR, default the SingleThreadedExecutor). Messages are built once and only their
+stamps change, so the rate is transport + executor:
 
 * ``pair``: ping sends one JointState like ``joint_states`` (3 names, position/velocity/effort);
   pong answers each with one JointState like ``joint_commands`` (3 names, effort).
@@ -128,7 +129,7 @@ def main() -> None:
     parser.add_argument("--set", dest="message_set", choices=SETS, default="pair")
     args, ros_args = parser.parse_known_args()
     node_cls = Ping if args.role == "ping" else Pong
-    sys.exit(run_node(lambda: node_cls(args.message_set), [sys.argv[0], *ros_args], executor="single"))
+    sys.exit(run_node(lambda: node_cls(args.message_set), [sys.argv[0], *ros_args]))
 
 
 if __name__ == "__main__":

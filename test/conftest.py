@@ -11,6 +11,7 @@ import json
 import os
 import random
 import signal
+import subprocess
 import threading
 import time
 from collections.abc import Callable, Iterator, Sequence
@@ -25,11 +26,13 @@ from geometry_msgs.msg import PoseStamped
 from rclpy.context import Context
 from rclpy.executors import SingleThreadedExecutor
 from rclpy.node import Node
-from rrr3_bringup.offline import Scenario
+from rrr3_bringup.offline import Scenario, load_scenario, run_offline
+from rrr3_bringup.run_data import RunData
 from rrr3_ros.launch import DOMAIN_ID_RANGE, NodeProcess, isolated_env
 from rrr3_ros.messages import from_stamp, planar_pose
 from rrr3_ros.node_main import READY_TEXT
 from rrr3_ros.qos import data_qos
+from rrr3_ros.timebase import seconds_to_ns
 from sensor_msgs.msg import JointState
 
 # Reader-side queue of the probe: deep, so a burst of a fast lockstep run is never overwritten.
@@ -39,6 +42,11 @@ NODES = {  # node name -> (package, executable)
     "controller_node": ("rrr3_control", "controller_node"),
     "trajectory_node": ("rrr3_trajectory", "trajectory_node"),
 }
+# frame_id of messages a test injects itself; the probe's recorders skip them.
+INJECTED_FRAME = "rrr3_test_injected"
+# Comparison runs: a node stalled > 0.1 s on a loaded 2-core machine would trip the default
+# command_timeout, and the safe stop's brakes change the motion; the fault tests check 0.1 s.
+LOCKSTEP_COMMAND_TIMEOUT = 2.0
 _used_domains: set[int] = set()
 
 
@@ -58,6 +66,23 @@ def ros_env(monkeypatch: pytest.MonkeyPatch) -> dict[str, str]:
         monkeypatch.setenv(key, env[key])
     monkeypatch.delenv("ROS_STATIC_PEERS", raising=False)
     return env
+
+
+def stop_together(procs: Sequence[NodeProcess], timeout: float = 5.0) -> list[int]:
+    """One SIGINT to each process at once, then wait; a process still running after `timeout`
+    gets NodeProcess.stop's escalation (SIGINT, SIGTERM, SIGKILL). Exit statuses, in order.
+
+    Never a second SIGINT right away: one arriving while rclpy shuts down kills the process (-2).
+    """
+    for proc in procs:
+        proc.send_signal(signal.SIGINT)
+    codes = []
+    for proc in procs:
+        try:
+            codes.append(proc.wait(timeout))
+        except subprocess.TimeoutExpired:
+            codes.append(proc.stop())
+    return codes
 
 
 class Nodes:
@@ -88,11 +113,7 @@ class Nodes:
         return json.loads(self.stats_path(name).read_text())
 
     def stop_all(self) -> None:
-        """Signal every node at once, then wait for each (escalating to SIGTERM, SIGKILL)."""
-        for proc in self.procs:
-            proc.send_signal(signal.SIGINT)
-        for proc in reversed(self.procs):
-            proc.stop()
+        stop_together(self.procs)
 
 
 @pytest.fixture
@@ -146,12 +167,19 @@ class Probe:
         fn = decode or DECODERS.get(msg_type, lambda m: m)
 
         def cb(msg: Any) -> None:
+            if msg.header.frame_id == INJECTED_FRAME:
+                return  # the test's own garbage, not data of the run
             row = (from_stamp(msg.header.stamp), fn(msg))
             with self.lock:
                 out.rows.append(row)
 
         self.node.create_subscription(msg_type, topic, cb, data_qos(PROBE_DEPTH))
         return out
+
+    def publishes(self, topic: str, node: str) -> bool:
+        """Whether the probe has discovered `node` publishing on `topic` (relative to the root)."""
+        infos = self.node.get_publishers_info_by_topic(f"/{topic.lstrip('/')}")
+        return any(i.node_name == node for i in infos)
 
     def wait_for(self, predicate: Callable[[], bool], timeout: float, what: str) -> float:
         """Poll until `predicate()` holds; the monotonic time it first did; AssertionError naming `what`."""
@@ -219,17 +247,25 @@ class Loop:
 
         `during(joint_states)` is called once the first sample arrived (e.g. to inject bad input).
         """
-        js = self.probe.record(JointState, "joint_states")
         cmd = self.probe.record(JointState, "joint_commands")
         pose = self.probe.record(PoseStamped, "platform_pose")
-        procs = self.start(sc, duration, tag)
+        procs = self.start(sc, duration, tag, plant_parameters={"command_timeout": LOCKSTEP_COMMAND_TIMEOUT})
+        # The plant starts once the probe reads joint_states too, so subscribe to that last, when
+        # the probe already hears the controller's commands and the plant's poses.
+        self.probe.wait_for(lambda: self.probe.publishes("joint_commands", "controller_node")
+                            and self.probe.publishes("platform_pose", "plant_node"), 30.0,
+                            "the probe to match the controller's and the plant's publishers")
+        js = self.probe.record(JointState, "joint_states")
         if during is not None:
             self.probe.wait_for(lambda: bool(js.rows), 30.0, "the first joint_states sample")
             during(js)
         plant = procs["plant_node"]
         assert plant.wait(timeout=60.0) == 0, plant.log_tail()
-        for name in ("controller_node", "trajectory_node"):
-            assert procs[name].stop() == 0, procs[name].log_tail()
+        others = [procs["controller_node"], procs["trajectory_node"]]
+        for proc, code in zip(others, stop_together(others), strict=True):
+            assert code == 0, proc.log_tail()
+        safe_stops = self.nodes.stats(f"plant_node{tag}")["safe_stops"]
+        assert safe_stops == 0, f"{safe_stops} safe stop(s) braked the motion: a node stalled on this machine"
         with self.probe.lock:
             return LoopRun(js.by_stamp(), cmd.by_stamp(), pose.by_stamp(),
                            self.nodes.stats(f"plant_node{tag}"), self.nodes.stats(f"controller_node{tag}"))
@@ -238,3 +274,43 @@ class Loop:
 @pytest.fixture
 def loop(nodes: Nodes, probe: Probe) -> Loop:
     return Loop(nodes, probe)
+
+
+@dataclass
+class Reference:
+    """The offline run of a scenario over samples k = 0..N, with their stamps k * control_period (ns)."""
+
+    run: RunData
+    stamps: list[int]
+
+    def deviations(self, ros: LoopRun) -> dict[str, float]:
+        """Max |ROS - offline| per channel over every sample; the ROS run must hold each sample."""
+        stamps, ref = self.stamps, self.run
+        assert sorted(ros.joint_states) == stamps, "joint_states must carry exactly the stamps k * period"
+        assert sorted(ros.platform_pose) == stamps
+        # The last sample's command may be cut off by the plant exiting; every earlier one must be there.
+        assert set(stamps[:-1]) <= set(ros.joint_commands)
+        js = [ros.joint_states[s] for s in stamps]
+        assert all(names == ["joint1", "joint2", "joint3"] for names, *_ in js)
+        cmd = np.array([ros.joint_commands[s][3] for s in stamps[:-1]])
+        got = {"q": np.array([r[1] for r in js]), "qd": np.array([r[2] for r in js]),
+               "effort": np.array([r[3] for r in js]),
+               "pose": np.array([ros.platform_pose[s] for s in stamps])}
+        out = {k: float(np.max(np.abs(v - getattr(ref, k)))) for k, v in got.items()}
+        out["tau_cmd"] = float(np.max(np.abs(cmd - ref.tau_cmd[:-1])))
+        return out
+
+
+def offline_reference(sc: Scenario, duration: float) -> Reference:
+    setup = load_scenario(sc)
+    period = setup.plant.config.control_period
+    n = round(duration / period)
+    ref = run_offline(setup, n + 1)
+    assert ref.status == "completed", ref.message
+    return Reference(ref, [seconds_to_ns(k * period) for k in range(n + 1)])
+
+
+@pytest.fixture
+def reference() -> Callable[[Scenario, float], Reference]:
+    """`reference(scenario, duration)`: the offline runner's samples for a lockstep run of that length."""
+    return offline_reference

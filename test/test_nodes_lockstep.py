@@ -11,54 +11,25 @@ from __future__ import annotations
 import numpy as np
 import pytest
 from rrr3_bringup.matrix import paper_matrix, scenario
-from rrr3_bringup.offline import Scenario, load_scenario, run_offline
-from rrr3_bringup.run_data import RunData
-from rrr3_ros.timebase import seconds_to_ns
+from rrr3_bringup.offline import Scenario
 
 DURATION = 0.2  # s of sim time per run: 200 control periods
 TOL = 1e-9  # rad (and rad/s, N m for the other channels)
 
 
-def offline_reference(sc: Scenario, duration: float) -> tuple[RunData, list[int]]:
-    """The offline run over the same samples k = 0..N and their stamps k * control_period in ns."""
-    setup = load_scenario(sc)
-    period = setup.plant.config.control_period
-    n = round(duration / period)
-    ref = run_offline(setup, n + 1)
-    assert ref.status == "completed", ref.message
-    return ref, [seconds_to_ns(k * period) for k in range(n + 1)]
-
-
-def deviations(run, ref: RunData, stamps: list[int]) -> dict[str, float]:
-    """Max |ROS - offline| per channel over every sample; the ROS run must hold each sample."""
-    assert sorted(run.joint_states) == stamps, "joint_states must carry exactly the stamps k * period"
-    assert sorted(run.platform_pose) == stamps
-    # The last sample's command may be cut off by the plant exiting; every earlier one must be there.
-    assert set(stamps[:-1]) <= set(run.joint_commands)
-    js = [run.joint_states[s] for s in stamps]
-    assert all(names == ["joint1", "joint2", "joint3"] for names, *_ in js)
-    cmd = np.array([run.joint_commands[s][3] for s in stamps[:-1]])
-    ros = {"q": np.array([r[1] for r in js]), "qd": np.array([r[2] for r in js]),
-           "effort": np.array([r[3] for r in js]),
-           "pose": np.array([run.platform_pose[s] for s in stamps])}
-    out = {k: float(np.max(np.abs(v - getattr(ref, k)))) for k, v in ros.items()}
-    out["tau_cmd"] = float(np.max(np.abs(cmd - ref.tau_cmd[:-1])))
-    return out
-
-
 @pytest.mark.parametrize("sc", paper_matrix(), ids=lambda s: s.name)
-def test_lockstep_reproduces_offline(loop, sc: Scenario) -> None:
+def test_lockstep_reproduces_offline(loop, reference, sc: Scenario) -> None:
     """ROS lockstep run == offline run of the same scenario, sample by sample, to 1e-9."""
-    ref, stamps = offline_reference(sc, DURATION)
-    assert np.allclose(ref.t * 1e9, stamps, atol=1.0), "offline t_k must be k * control_period"
+    ref = reference(sc, DURATION)
+    assert np.allclose(ref.run.t * 1e9, ref.stamps, atol=1.0), "offline t_k must be k * control_period"
     run = loop.run(sc, DURATION)
-    dev = deviations(run, ref, stamps)
+    dev = ref.deviations(run)
     print(f"{sc.name}: max |dtheta| = {dev['q']:.3e} rad, all channels {dev}")
     assert max(dev.values()) <= TOL, dev
     # The run moved: a comparison of two resting robots would prove nothing.
-    assert np.max(np.abs(ref.q[-1] - ref.q[0])) > 1e-4
+    assert np.max(np.abs(ref.run.q[-1] - ref.run.q[0])) > 1e-4
     assert run.plant_stats["rejected_commands"] == 0
-    assert run.plant_stats["commands"] == len(stamps) - 1
+    assert run.plant_stats["commands"] == len(ref.stamps) - 1
     assert run.controller_stats["rejected"] == 0
 
 

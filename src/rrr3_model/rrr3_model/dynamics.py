@@ -21,7 +21,7 @@ from typing import Any
 
 import numpy as np
 
-from rrr3_model.jacobians import LegGeometry, leg_geometry
+from rrr3_model.jacobians import LegGeometry, check_parallel, leg_geometry
 from rrr3_model.kinematics import SingularityError, as_array, cross2, perp
 from rrr3_model.params import RobotParams
 
@@ -80,6 +80,7 @@ class _Rates:
 def _rates(robot: RobotParams, g: LegGeometry) -> _Rates:
     am = np.concatenate((g.d, cross2(g.b, g.d)[..., None]), axis=-1)
     bd = cross2(g.a, g.d)
+    check_parallel(robot, am)
     try:
         J = np.linalg.solve(am, bd[..., None, :] * _EYE3)
     except np.linalg.LinAlgError:

@@ -11,13 +11,15 @@ C thetadot = T^T M_total (Tdot thetadot), G = -T^T W^g (eq. 22), M thetaddot = t
 
 JIT cache (`cache=True`): the first call in a fresh checkout compiles (seconds, see bench/bench_model.py)
 and writes the machine code to `__pycache__` beside this file (through the colcon symlink install that is
-src/rrr3_model/rrr3_model/__pycache__); when that is not writable numba uses ~/.cache/numba, and
-$NUMBA_CACHE_DIR overrides both. Entries are keyed by a hash of this file, so an edit recompiles.
+src/rrr3_model/rrr3_model/__pycache__); when that is not writable numba uses ~/.cache/numba
+($XDG_CACHE_HOME/numba), and $NUMBA_CACHE_DIR overrides both. Entries are keyed by a hash of this file,
+so an edit recompiles. With no writable location at all the kernels compile in every process (a warning).
 """
 
 from __future__ import annotations
 
 import math
+import warnings
 import weakref
 from collections.abc import Callable
 
@@ -48,9 +50,22 @@ NON_FINITE = 4  # the RK4 update produced NaN or inf
 BAD_TORQUE = 5  # a stage torque is NaN or inf
 PARALLEL_MARGIN = 6  # the step ends closer to a parallel singularity than the margin
 SERIAL_MARGIN = 7  # ... or to a serial one
+BAD_STATE = 8  # theta, theta_dot or pose holds NaN or inf
 
 _FK_TOL, _FK_ITERS = 1e-14, 30  # kinematics.forward_kinematics defaults
 _JACOBI_TOL, _JACOBI_SWEEPS = 1e-15, 30
+
+
+def _jit(func: Callable) -> Callable:
+    """njit with the on-disk cache (module docstring); if no cache directory is writable, numba refuses
+    cache=True at decoration, so compile in every process instead of failing the import."""
+    try:
+        return njit(cache=True, error_model="numpy")(func)
+    except RuntimeError:  # "cannot cache function ...: no locator available for file ..."
+        # Raised here, not at the decorator: one location, so the warning filter shows it once for all kernels.
+        warnings.warn("rrr3_model.fast: no writable numba cache directory; the kernels compile in every process "
+                      "(set NUMBA_CACHE_DIR to a writable directory to keep the compiled code)", stacklevel=1)
+        return njit(error_model="numpy")(func)
 
 
 def _pack(robot: RobotParams) -> np.ndarray:
@@ -81,7 +96,8 @@ def robot_constants(robot: RobotParams) -> np.ndarray:
     if hit is not None and hit[0]() is robot:
         return hit[1]
     packed = _pack(robot)
-    _CONSTANTS[key] = (weakref.ref(robot, lambda _ref, k=key: _CONSTANTS.pop(k, None)), packed)
+    # The callback holds the dict itself: at interpreter exit the module global may already be None.
+    _CONSTANTS[key] = (weakref.ref(robot, lambda _ref, k=key, d=_CONSTANTS: d.pop(k, None)), packed)
     return packed
 
 
@@ -90,7 +106,7 @@ def robot_constants(robot: RobotParams) -> np.ndarray:
 Work = tuple  # the scratch arrays of `_workspace`
 
 
-@njit(cache=True)
+@_jit
 def _workspace() -> Work:
     """Scratch arrays for the helpers below, allocated once per kernel call (allocation dominated the cost)."""
     return (
@@ -102,7 +118,7 @@ def _workspace() -> Work:
     )
 
 
-@njit(cache=True)
+@_jit
 def _lu3(m: np.ndarray, piv: np.ndarray) -> bool:
     """LU with partial pivoting in place (LAPACK getrf); False on an exactly zero pivot, as numpy's solve raises."""
     for k in range(3):
@@ -123,7 +139,7 @@ def _lu3(m: np.ndarray, piv: np.ndarray) -> bool:
     return True
 
 
-@njit(cache=True)
+@_jit
 def _lu_solve3(lu: np.ndarray, piv: np.ndarray, x: np.ndarray) -> None:
     """x <- A^-1 x for the factors of `_lu3`."""
     for k in range(3):
@@ -138,7 +154,7 @@ def _lu_solve3(lu: np.ndarray, piv: np.ndarray, x: np.ndarray) -> None:
         x[i] /= lu[i, i]
 
 
-@njit(cache=True)
+@_jit
 def _singular_value_ratio(m: np.ndarray) -> float:
     """sigma_min / sigma_max of a 3x3 matrix (overwritten) by one-sided Jacobi: rotate columns until orthogonal."""
     for _ in range(_JACOBI_SWEEPS):
@@ -170,14 +186,14 @@ def _singular_value_ratio(m: np.ndarray) -> float:
 
 # ---------------------------------------------------------------- kinematics
 
-@njit(cache=True)
+@_jit
 def _proximal(p: np.ndarray, theta: np.ndarray, a: np.ndarray) -> None:
     """a_i = A_i - O_i = l1 u(theta_i), (3, 2)."""
     for i in range(3):
         a[i, 0], a[i, 1] = p[_L1] * math.cos(theta[i]), p[_L1] * math.sin(theta[i])
 
 
-@njit(cache=True)
+@_jit
 def _distal(p: np.ndarray, pose: np.ndarray, a: np.ndarray, d: np.ndarray, b: np.ndarray) -> None:
     """b_i = B_i - C = -l3 u(phi + phi_i - phi) (eq. 4-6) and d_i = B_i - A_i, (3, 2); u by the angle-sum rule."""
     c, s = math.cos(pose[2]), math.sin(pose[2])
@@ -188,14 +204,14 @@ def _distal(p: np.ndarray, pose: np.ndarray, a: np.ndarray, d: np.ndarray, b: np
         d[i, 1] = (pose[1] + b[i, 1]) - (p[_O + 2 * i + 1] + a[i, 1])
 
 
-@njit(cache=True)
+@_jit
 def _legs(p: np.ndarray, theta: np.ndarray, pose: np.ndarray, a: np.ndarray, d: np.ndarray, b: np.ndarray) -> None:
     """a_i = A_i - O_i, d_i = B_i - A_i, b_i = B_i - C (jacobians.leg_geometry), each (3, 2); eq. 4-7."""
     _proximal(p, theta, a)
     _distal(p, pose, a, d, b)
 
 
-@njit(cache=True)
+@_jit
 def _parallel_jacobian(d: np.ndarray, b: np.ndarray, am: np.ndarray) -> None:
     """Rows A_i. = [d_i^T, b_i x d_i] of A xdot = B thetadot."""
     for i in range(3):
@@ -203,11 +219,12 @@ def _parallel_jacobian(d: np.ndarray, b: np.ndarray, am: np.ndarray) -> None:
         am[i, 2] = b[i, 0] * d[i, 1] - b[i, 1] * d[i, 0]
 
 
-@njit(cache=True)
+@_jit
 def _forward_kinematics(p: np.ndarray, theta: np.ndarray, guess: np.ndarray, pose: np.ndarray, ws: Work) -> int:
     """Branch-tracking FK into `pose`: Newton on 1/2 (|d_i|^2 - l2^2) = 0 from `guess` (kinematics._newton_pose)."""
     a, d, b, jac, piv, f = ws[0], ws[1], ws[2], ws[3], ws[4], ws[14]
-    pose[:] = guess
+    for k in range(3):
+        pose[k] = guess[k]
     _proximal(p, theta, a)
     for it in range(_FK_ITERS + 1):
         _distal(p, pose, a, d, b)
@@ -228,7 +245,7 @@ def _forward_kinematics(p: np.ndarray, theta: np.ndarray, guess: np.ndarray, pos
     return FK_DIVERGED
 
 
-@njit(cache=True)
+@_jit
 def _task_velocity(p: np.ndarray, theta: np.ndarray, theta_dot: np.ndarray, pose: np.ndarray,
                    xd: np.ndarray, ws: Work) -> int:
     """xdot = A^-1 B thetadot (jacobians.task_velocity) into `xd`."""
@@ -245,7 +262,7 @@ def _task_velocity(p: np.ndarray, theta: np.ndarray, theta_dot: np.ndarray, pose
 
 # ---------------------------------------------------------------- dynamics
 
-@njit(cache=True)
+@_jit
 def _joint_friction(rows: np.ndarray, theta_dot: np.ndarray, viscous: float, coulomb: float, smooth: float,
                     tau_f: np.ndarray) -> None:
     """tau_f -= w_k (viscous w_k . thetadot + coulomb tanh(w_k . thetadot / smooth)) for the 3 joint-rate rows w_k."""
@@ -256,7 +273,7 @@ def _joint_friction(rows: np.ndarray, theta_dot: np.ndarray, viscous: float, cou
             tau_f[j] -= rows[k, j] * t
 
 
-@njit(cache=True)
+@_jit
 def _add_body(p: np.ndarray, j: int, w: np.ndarray, vx: np.ndarray, vy: np.ndarray, tdd_w: float, tdd_x: float,
               tdd_y: float, m: np.ndarray, rhs: np.ndarray) -> None:
     """Body j's share of eq. 22: m += T_j^T M_j T_j (upper triangle), rhs += T_j^T (W_j^g - M_j Tdot_j thetadot).
@@ -272,7 +289,7 @@ def _add_body(p: np.ndarray, j: int, w: np.ndarray, vx: np.ndarray, vy: np.ndarr
             m[r, c] += inertia * w[r] * w[c] + mass * (vx[r] * vx[c] + vy[r] * vy[c])
 
 
-@njit(cache=True)
+@_jit
 def _forward_dynamics(p: np.ndarray, theta: np.ndarray, theta_dot: np.ndarray, tau: np.ndarray, pose: np.ndarray,
                       out: np.ndarray, ws: Work) -> int:
     """thetaddot = M^-1 (tau + tau_f - C thetadot - G) (eq. 22-23) into `out`; dynamics._rates/_assemble in loops."""
@@ -283,10 +300,12 @@ def _forward_dynamics(p: np.ndarray, theta: np.ndarray, theta_dot: np.ndarray, t
         return PARALLEL_SINGULAR
     # J = A^-1 B (xdot = J thetadot), column j solves A x = bd_j e_j.
     for j in range(3):
-        q[:] = 0.0
+        for r in range(3):
+            q[r] = 0.0
         q[j] = a[j, 0] * d[j, 1] - a[j, 1] * d[j, 0]
         _lu_solve3(lu, piv, q)
-        jm[:, j] = q
+        for r in range(3):
+            jm[r, j] = q[r]
     l2sq = p[_L2] ** 2
     cp, cd = p[_CP], p[_CD]
     # Rel_i: d(d_i)/dt = Rel_i thetadot = (v_C + phidot E b_i) - theta_i_dot E a_i; beta_i_dot = beta_i . thetadot.
@@ -322,7 +341,9 @@ def _forward_dynamics(p: np.ndarray, theta: np.ndarray, theta_dot: np.ndarray, t
         tx, ty = -cp * a[i, 1], cp * a[i, 0]
         mass = p[_MT + 3 * i + 1]
         m[i, i] += p[_MT + 3 * i] + mass * (tx * tx + ty * ty)
-        rhs[i] += tx * (p[_WG + 3 * i + 1] + mass * cp * w2 * a[i, 0]) + ty * (p[_WG + 3 * i + 2] + mass * cp * w2 * a[i, 1])
+        fx = p[_WG + 3 * i + 1] + mass * cp * w2 * a[i, 0]  # W^g - M_j Tdot_j thetadot
+        fy = p[_WG + 3 * i + 2] + mass * cp * w2 * a[i, 1]
+        rhs[i] += tx * fx + ty * fy
     for i in range(3):
         # Distal link i: omega row beta_i, v rows KA_i + cd E d_i beta_i^T; Tdot_j thetadot from
         # Rel_dot_i thetadot = (Jdot thetadot)[:2] + phidot E b_dot_i + (Jdot thetadot)[2] E b_i + theta_i_dot^2 a_i.
@@ -358,11 +379,12 @@ def _forward_dynamics(p: np.ndarray, theta: np.ndarray, theta_dot: np.ndarray, t
     if not _lu3(m, piv):
         return PARALLEL_SINGULAR
     _lu_solve3(m, piv, rhs)
-    out[:] = rhs
+    for j in range(3):
+        out[j] = rhs[j]
     return OK
 
 
-@njit(cache=True)
+@_jit
 def forward_dynamics_kernel(p: np.ndarray, theta: np.ndarray, theta_dot: np.ndarray, tau: np.ndarray,
                             pose: np.ndarray, out: np.ndarray) -> int:
     """thetaddot for n states, arrays (n, 3); returns -1, or the index of the first singular state."""
@@ -373,7 +395,7 @@ def forward_dynamics_kernel(p: np.ndarray, theta: np.ndarray, theta_dot: np.ndar
     return -1
 
 
-@njit(cache=True)
+@_jit
 def rk4_step_kernel(p: np.ndarray, theta: np.ndarray, theta_dot: np.ndarray, pose: np.ndarray, tau: np.ndarray,
                     dt: float, margin: float) -> tuple[int, np.ndarray, np.ndarray, np.ndarray, float, float]:
     """One RK4 step (integrate.rk4_step); tau (3, 3) holds the torque at t, t + dt/2, t + dt.
@@ -381,8 +403,10 @@ def rk4_step_kernel(p: np.ndarray, theta: np.ndarray, theta_dot: np.ndarray, pos
     Returns (status, theta, theta_dot, pose, parallel measure, serial measure) at t + dt.
     """
     th_n, thd_n, pose_n = np.empty(3), np.empty(3), np.empty(3)
-    for r in range(3):
-        for j in range(3):
+    for j in range(3):
+        if not (math.isfinite(theta[j]) and math.isfinite(theta_dot[j]) and math.isfinite(pose[j])):
+            return BAD_STATE, th_n, thd_n, pose_n, math.nan, math.nan
+        for r in range(3):
             if not math.isfinite(tau[r, j]):
                 return BAD_TORQUE, th_n, thd_n, pose_n, math.nan, math.nan
     ws = _workspace()
@@ -404,7 +428,8 @@ def rk4_step_kernel(p: np.ndarray, theta: np.ndarray, theta_dot: np.ndarray, pos
             status = _forward_dynamics(p, th, thd, tau[(s + 1) // 2], pose_s, ka[s], ws)
         if status != OK:
             return status, th_n, thd_n, pose_n, math.nan, math.nan
-        kv[s] = thd
+        for j in range(3):
+            kv[s, j] = thd[j]
     finite = True
     for j in range(3):
         th_n[j] = theta[j] + dt / 6.0 * (kv[0, j] + 2 * kv[1, j] + 2 * kv[2, j] + kv[3, j])
@@ -465,6 +490,9 @@ def stage_torques(tau: TorqueInput, t: float, dt: float) -> np.ndarray:
 
 
 def _state_vector(name: str, value: np.ndarray) -> np.ndarray:
+    """`value` as the float64 (3,) array the kernel is compiled for (as is, when it already is one)."""
+    if type(value) is np.ndarray and value.dtype == np.float64 and value.shape == (3,):
+        return value
     v = np.asarray(value, dtype=np.float64)
     if v.shape != (3,):
         raise ValueError(f"'{name}' must have shape (3,), got {v.shape}")
@@ -480,6 +508,9 @@ def rk4_step(robot: RobotParams, t: float, theta: np.ndarray, theta_dot: np.ndar
     )
     if status == OK:
         return th, thd, ps
+    if status == BAD_STATE:
+        for name, value in (("theta", theta), ("theta_dot", theta_dot), ("pose", pose)):
+            as_array(name, value, 3)  # raises, naming the culprit
     if status == BAD_TORQUE:
         raise ValueError(f"'tau' contains NaN or infinite values: {tau!r}")
     if status == NON_FINITE:

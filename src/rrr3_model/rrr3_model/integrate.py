@@ -7,7 +7,8 @@ singularity measure below the margin raises `SingularityError` instead of integr
 
 Backends: `rk4_step` runs the compiled kernel of `rrr3_model.fast` (numba, same results to round-off)
 when numba is importable, else this module's numpy code, which stays the reference. Choose with the
-`backend` argument or the environment variable RRR3_BACKEND = numpy | numba | auto (the default).
+`backend` argument or the environment variable RRR3_BACKEND = numpy | numba | auto (the default), which
+`rk4_step` reads once per process.
 """
 
 from __future__ import annotations
@@ -18,6 +19,7 @@ import math
 import os
 from collections.abc import Callable
 from dataclasses import dataclass
+from types import ModuleType
 
 import numpy as np
 
@@ -53,6 +55,19 @@ def resolve_backend(backend: str | None = None) -> str:
     return name
 
 
+@functools.cache
+def _default_backend() -> str:
+    """RRR3_BACKEND, read at the first step (reading os.environ every step cost ~1 us)."""
+    return resolve_backend(None)
+
+
+@functools.cache
+def _fast() -> ModuleType:
+    from rrr3_model import fast  # on first use: numba's import and JIT cost only when wanted
+
+    return fast
+
+
 @dataclass(frozen=True)
 class State:
     t: float
@@ -63,8 +78,11 @@ class State:
 
 def make_state(robot: RobotParams, t: float, theta: np.ndarray, theta_dot: np.ndarray, pose: np.ndarray) -> State:
     """A validated state; `pose` is refined onto the loop closure of `theta`."""
+    if not math.isfinite(t):
+        raise ValueError(f"'t' must be a finite time in s, got {t!r}")
     theta = as_array("theta", theta, 3)
     theta_dot = as_array("theta_dot", theta_dot, 3)
+    pose = as_array("pose", pose, 3)
     return State(float(t), theta.copy(), theta_dot.copy(), forward_kinematics(robot, theta, pose))
 
 
@@ -76,9 +94,10 @@ def rk4_step(robot: RobotParams, s: State, tau: TorqueInput, dt: float,
     """
     if not (math.isfinite(dt) and dt > 0.0):
         raise ValueError(f"'dt' must be a finite time step > 0 s, got {dt!r}")
-    if resolve_backend(backend) == "numba":
-        from rrr3_model import fast  # imported on first use: numba's import and JIT cost only when wanted
-
+    if not (0.0 <= margin < 1.0):
+        raise ValueError(f"'margin' must lie in [0, 1), got {margin!r}")
+    if (_default_backend() if backend is None else resolve_backend(backend)) == "numba":
+        fast = _fast()
         theta, theta_dot, pose = fast.rk4_step(
             robot, s.t, s.theta, s.theta_dot, s.pose, fast.stage_torques(tau, s.t, dt), dt, margin
         )

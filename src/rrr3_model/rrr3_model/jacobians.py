@@ -58,6 +58,20 @@ def _diag(v: np.ndarray) -> np.ndarray:
     return v[..., :, None] * np.eye(3)
 
 
+_PARALLEL_TOL = 1e-12  # homogeneous inverse condition number of A at which it is singular to round-off
+
+
+def parallel_measure(robot: RobotParams, am: np.ndarray) -> np.ndarray:
+    """sigma_min / sigma_max of A with rows scaled to unit distal links, rotation column / l3."""
+    sv = np.linalg.svd(am / robot.l2 * np.array([1.0, 1.0, 1.0 / robot.l3]), compute_uv=False)
+    return sv[..., -1] / sv[..., 0]
+
+
+def check_parallel(robot: RobotParams, am: np.ndarray) -> None:
+    if np.any(parallel_measure(robot, am) < _PARALLEL_TOL):
+        raise SingularityError("parallel singularity: the parallel Jacobian A is singular at this configuration")
+
+
 def _solve(m: np.ndarray, rhs: np.ndarray, what: str) -> np.ndarray:
     try:
         return np.linalg.solve(m, rhs)
@@ -69,6 +83,7 @@ def task_velocity(robot: RobotParams, pose: Any, theta: Any, theta_dot: Any) -> 
     """xdot = A^-1 B thetadot (forward velocity map)."""
     a, b = jacobians(robot, pose, theta)
     td = as_array("theta_dot", theta_dot, 3)
+    check_parallel(robot, a)
     return _solve(a, (b @ td[..., None]), "the parallel Jacobian A")[..., 0]
 
 
@@ -129,6 +144,7 @@ def task_acceleration(
     g = leg_geometry(robot, pose, theta)
     am = _a_matrix(g)
     bd = cross2(g.a, g.d)
+    check_parallel(robot, am)
     xd = _solve(am, (bd * td)[..., None], "the parallel Jacobian A")[..., 0]
     xdd = _solve(am, (bd * tdd - _bias(g, xd, td))[..., None], "the parallel Jacobian A")[..., 0]
     return xd, xdd
@@ -159,10 +175,8 @@ def singularity_measures(robot: RobotParams, pose: Any, theta: Any) -> Singulari
     g = leg_geometry(robot, pose, theta)
     am = _a_matrix(g)
     bd = cross2(g.a, g.d)
-    scaled = am / robot.l2 * np.array([1.0, 1.0, 1.0 / robot.l3])
-    sv = np.linalg.svd(scaled, compute_uv=False)
     return SingularityMeasures(
-        parallel=sv[..., -1] / sv[..., 0],
+        parallel=parallel_measure(robot, am),
         serial=np.min(np.abs(bd), axis=-1) / (robot.l1 * robot.l2),
         det_a=np.linalg.det(am),
         det_b=np.prod(bd, axis=-1),

@@ -25,12 +25,7 @@ from rrr3_model.params import Friction
 H = 1e-6
 DT = 1e-3
 GRAVITY = (0.0, -9.81)
-
-
-@pytest.fixture(autouse=True)
-def numpy_integrator(monkeypatch):
-    # energy runs check the numpy reference integrator; test_fast.py ties the compiled kernel to it
-    monkeypatch.setenv("RRR3_BACKEND", "numpy")
+BACKEND = "numpy"  # the reference integrator; test_fast.py ties the compiled kernel to it
 
 
 def states(robot, poses, seed: int, speed: float = 1.0):
@@ -115,6 +110,11 @@ def test_coriolis_term_is_the_lagrangian_one_so_omega_term_vanishes(robot, poses
     np.testing.assert_array_equal(term, 0.0)
 
 
+START = np.array([0.0, 0.0, 0.1])  # offset from the workspace centre
+START_RATE = np.array([0.3, -0.2, 0.8])  # m/s, m/s, rad/s
+THROW = np.array([0.3, 1.5, 0.8])  # thrown upwards: under gravity it rises and falls back within 0.5 s
+
+
 def energy(robot, s) -> float:
     return float(kinetic_energy(robot, s.theta, s.theta_dot, s.pose) + potential_energy(robot, s.theta, s.pose))
 
@@ -126,19 +126,15 @@ def run(robot, pose_dot, steps, tau=(0.0, 0.0, 0.0)):
     s = make_state(robot, 0.0, theta, joint_velocity(robot, pose, theta, pose_dot), pose)
     out, lowest = [s], 1.0
     for _ in range(steps):
-        s = rk4_step(robot, s, tau, DT)
+        s = rk4_step(robot, s, tau, DT, backend=BACKEND)
         out.append(s)
         lowest = min(lowest, float(singularity_measures(robot, s.pose, s.theta).worst))
     return out, lowest
 
 
-START = np.array([0.0, 0.0, 0.1])  # offset from the workspace centre
-START_RATE = np.array([0.3, -0.2, 0.8])  # m/s, m/s, rad/s
-THROW = np.array([0.3, 1.5, 0.8])  # under gravity: up, then back down through the start within 0.5 s
-
-
-def test_free_motion_conserves_kinetic_energy(robot):
-    path, lowest = run(robot, START_RATE, 600)
+@pytest.mark.parametrize("pose_dot", [START_RATE, (0.5, 0.4, 1.5)])
+def test_free_motion_conserves_kinetic_energy(robot, pose_dot):
+    path, lowest = run(robot, np.asarray(pose_dot), 500)
     assert lowest > 0.2  # the run stayed clear of singularities
     e = np.array([energy(robot, s) for s in path])
     assert np.ptp([s.pose[2] for s in path]) > 0.2  # and did move
@@ -195,7 +191,7 @@ def test_run_into_a_parallel_singularity_stops_with_a_clear_error(robot):
     s = make_state(robot, 0.0, theta, joint_velocity(robot, pose, theta, [0.0, 0.0, -3.0]), pose)
     with pytest.raises(SingularityError, match=r"parallel singularity reached at t = [0-9.]+ s") as err:
         for _ in range(3000):
-            s = rk4_step(robot, s, np.zeros(3), DT)
+            s = rk4_step(robot, s, np.zeros(3), DT, backend=BACKEND)
     assert "stopping" in str(err.value)
     assert s.t < 1.0 and measures_at(robot, s.pose).parallel < 0.1  # it stopped near the singularity, early
 

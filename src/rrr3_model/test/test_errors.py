@@ -10,12 +10,7 @@ from rrr3_model import dynamics, integrate, jacobians, kinematics
 
 POSE = np.array([0.5, 0.3, 0.1])
 VEC = np.array([0.2, -0.1, 0.3])
-
-
-@pytest.fixture(autouse=True)
-def numpy_integrator(monkeypatch):
-    # the numpy reference integrator; test_fast.py ties the compiled kernel's errors to it
-    monkeypatch.setenv("RRR3_BACKEND", "numpy")
+BACKEND = "numpy"  # the reference integrator; test_fast.py ties the compiled kernel's errors to it
 
 
 def good_args(robot) -> dict[str, dict[str, object]]:
@@ -90,19 +85,19 @@ def state(robot):
 @pytest.mark.parametrize("tau", [[np.nan, 0.0, 0.0], [0.0, 0.0], lambda t: np.array([0.0, np.inf, 0.0])])
 def test_rk4_bad_torque_named(robot, tau):
     with pytest.raises(ValueError, match="'tau'"):
-        integrate.rk4_step(robot, state(robot), tau, 1e-3)
+        integrate.rk4_step(robot, state(robot), tau, 1e-3, backend=BACKEND)
 
 
 @pytest.mark.parametrize("dt", [np.nan, np.inf, 0.0, -1e-3])
 def test_rk4_bad_step_named(robot, dt):
     with pytest.raises(ValueError, match="'dt'"):
-        integrate.rk4_step(robot, state(robot), np.zeros(3), dt)
+        integrate.rk4_step(robot, state(robot), np.zeros(3), dt, backend=BACKEND)
 
 
 @pytest.mark.parametrize("margin", [np.nan, -0.1, 1.0])
 def test_rk4_bad_margin_named(robot, margin):
     with pytest.raises(ValueError, match="'margin'"):
-        integrate.rk4_step(robot, state(robot), np.zeros(3), 1e-3, margin=margin)
+        integrate.rk4_step(robot, state(robot), np.zeros(3), 1e-3, margin=margin, backend=BACKEND)
 
 
 @pytest.mark.parametrize("t", [np.nan, np.inf])
@@ -127,7 +122,9 @@ NEEDS_A = {
     "forward_dynamics": lambda r, p, th: dynamics.forward_dynamics(r, th, VEC, VEC, p),
     "inverse_dynamics": lambda r, p, th: dynamics.inverse_dynamics(r, th, VEC, VEC, p),
     "kinetic_energy": lambda r, p, th: dynamics.kinetic_energy(r, th, VEC, p),
-    "rk4_step": lambda r, p, th: integrate.rk4_step(r, integrate.State(0.0, th, VEC, p), np.zeros(3), 1e-3),
+    "rk4_step": lambda r, p, th: integrate.rk4_step(
+        r, integrate.State(0.0, th, VEC, p), np.zeros(3), 1e-3, backend=BACKEND
+    ),
 }
 
 

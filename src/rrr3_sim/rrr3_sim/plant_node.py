@@ -69,6 +69,7 @@ class PlantNode(RunnableNode):
         self.published = {"joint_states": 0, "joint_accelerations": 0, "platform_pose": 0, "disturbance": 0,
                           "/clock": 0, "/diagnostics": 0}
         self.rejected = 0
+        self.safe_stops = 0
         self.state = "WAITING"  # WAITING -> RUNNING <-> SAFE_STOP, or SINGULAR / DONE
         self.sample_ns = 0
         self.last_sample_wall = 0.0
@@ -186,6 +187,7 @@ class PlantNode(RunnableNode):
         self.plant.state = type(self.plant.state)(self.plant.state.t, self.plant.state.theta,
                                                   np.zeros(3), self.plant.state.pose)
         self.latest = np.zeros(3)
+        self.safe_stops += 1
         self.set_state("SAFE_STOP", why)
         self.publish_sample()
 
@@ -230,7 +232,7 @@ class PlantNode(RunnableNode):
         self.plant.safe_stop()
         summary = {"node": "plant_node", "state": self.state, "message": getattr(self, "status_message", ""),
                    "sim_time": self.plant.time, "commands": self.commands, "rejected_commands": self.rejected,
-                   "published": self.published}
+                   "safe_stops": self.safe_stops, "published": self.published}
         self.get_logger().info(f"exit: {json.dumps(summary)}")
         if self.stats_file:
             Path(self.stats_file).write_text(json.dumps(summary, indent=2))

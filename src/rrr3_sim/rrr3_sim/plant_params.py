@@ -77,19 +77,23 @@ class PlantSetup:
 
 
 def disturbance_config(p: Mapping[str, Any]) -> dict[str, Any]:
-    """The disturbance parameters as a `disturbance_from_config` mapping (a sum of per-joint parts)."""
+    """The disturbance parameters as a `disturbance_from_config` mapping: one part per distinct magnitude,
+    acting on the joints that share it (so [5, 5, 5] is a single part on all three joints)."""
     stop = float(p["disturbance.stop"])
     window = {"start": float(p["disturbance.start"]), "stop": math.inf if stop < 0 else stop}
     parts: list[dict[str, Any]] = []
-    for j in range(3):
-        c = float(p["disturbance.constant"][j])
-        if c != 0.0:
-            parts.append({"type": "constant", "magnitude": c, "joints": [j], **window})
-        a = float(p["disturbance.harmonic_amplitude"][j])
-        if a != 0.0:
-            parts.append({"type": "harmonic", "amplitude": a, "omega": float(p["disturbance.harmonic_omega"]),
-                          "phase": float(p["disturbance.harmonic_phase"]), "joints": [j], **window})
-    return {"type": "sum", "parts": parts} if parts else {"type": "none"}
+    for key, kind in (("disturbance.constant", "constant"), ("disturbance.harmonic_amplitude", "harmonic")):
+        values = [float(v) for v in p[key]]
+        for value in dict.fromkeys(v for v in values if v != 0.0):
+            joints = [j for j, v in enumerate(values) if v == value]
+            if kind == "constant":
+                parts.append({"type": "constant", "magnitude": value, "joints": joints, **window})
+            else:
+                parts.append({"type": "harmonic", "amplitude": value, "omega": float(p["disturbance.harmonic_omega"]),
+                              "phase": float(p["disturbance.harmonic_phase"]), "joints": joints, **window})
+    if not parts:
+        return {"type": "none"}
+    return parts[0] if len(parts) == 1 else {"type": "sum", "parts": parts}
 
 
 def plant_setup(values: Mapping[str, Any]) -> PlantSetup:

@@ -1,0 +1,100 @@
+"""messages.py: values and stamps survive construction and the wire bit for bit; bad fields are named."""
+
+from __future__ import annotations
+
+import numpy as np
+import pytest
+from rclpy.serialization import deserialize_message, serialize_message
+from rrr3_ros.messages import (
+    from_stamp,
+    joint_point,
+    joint_state,
+    planar_pose,
+    pose_stamped,
+    to_stamp,
+    vector,
+)
+from sensor_msgs.msg import JointState
+from trajectory_msgs.msg import JointTrajectory
+
+NAMES = ("joint1", "joint2", "joint3")
+RNG = np.random.default_rng(7)
+STAMPS = (0, 1, 999_999_999, 1_000_000_000, 7_500_000_001, 2**40 + 12345)
+
+
+def _vec() -> np.ndarray:
+    # Values with full 53-bit mantissas and mixed exponents: any rounding on the way shows.
+    return RNG.standard_normal(3) * 10.0 ** RNG.integers(-8, 8, 3)
+
+
+def _wire(msg: object) -> object:
+    return deserialize_message(serialize_message(msg), type(msg))
+
+
+@pytest.mark.parametrize("ns", STAMPS)
+def test_stamp_round_trip_matches_to_stamp(ns: int) -> None:
+    msg = joint_state(ns, NAMES, effort=_vec())
+    assert from_stamp(msg.header.stamp) == ns
+    assert msg.header.stamp == to_stamp(ns)
+    assert from_stamp(_wire(msg).header.stamp) == ns
+
+
+def test_joint_state_fields_are_the_same_doubles_after_the_wire() -> None:
+    q, qd, tau = _vec(), _vec(), _vec()
+    msg = _wire(joint_state(123, NAMES, q, qd, tau))
+    assert isinstance(msg, JointState)
+    assert list(msg.name) == list(NAMES)
+    for field, ref in ((msg.position, q), (msg.velocity, qd), (msg.effort, tau)):
+        assert np.array_equal(np.asarray(field), ref)
+
+
+def test_joint_state_leaves_unset_fields_empty() -> None:
+    msg = joint_state(5, NAMES, effort=_vec())
+    assert len(msg.position) == 0 and len(msg.velocity) == 0 and len(msg.effort) == 3
+
+
+def test_joint_state_accepts_plain_sequences() -> None:
+    msg = joint_state(5, list(NAMES), position=[1, 2, 3])
+    assert list(msg.position) == [1.0, 2.0, 3.0]
+
+
+def test_joint_point_has_one_point_with_exact_values() -> None:
+    q, qd, qdd = _vec(), _vec(), _vec()
+    msg = _wire(joint_point(42, NAMES, q, qd, qdd))
+    assert isinstance(msg, JointTrajectory)
+    assert list(msg.joint_names) == list(NAMES) and len(msg.points) == 1
+    pt = msg.points[0]
+    for field, ref in ((pt.positions, q), (pt.velocities, qd), (pt.accelerations, qdd)):
+        assert np.array_equal(np.asarray(field), ref)
+
+
+def test_joint_point_accelerations_only() -> None:
+    qdd = _vec()
+    pt = joint_point(1, NAMES, accelerations=qdd).points[0]
+    assert len(pt.positions) == 0 and len(pt.velocities) == 0
+    assert np.array_equal(np.asarray(pt.accelerations), qdd)
+
+
+@pytest.mark.parametrize("phi", [0.0, 0.3, -2.9, np.pi - 1e-9])
+def test_pose_round_trip(phi: float) -> None:
+    pose = np.array([0.41, 0.27, phi])
+    msg = _wire(pose_stamped(9, pose))
+    assert msg.header.frame_id == "world" and from_stamp(msg.header.stamp) == 9
+    assert np.allclose(planar_pose(msg), pose, rtol=0.0, atol=1e-12)
+
+
+def test_vector_returns_a_copy_not_a_view_of_the_message() -> None:
+    msg = joint_state(0, NAMES, effort=np.ones(3))
+    v = vector(msg.effort, 3, "effort")
+    v[0] = 5.0
+    assert msg.effort[0] == 1.0
+
+
+@pytest.mark.parametrize(("values", "match"), [
+    ([1.0, 2.0], r"joint_states.effort has 2 values, expected 3"),
+    ([1.0, float("nan"), 3.0], r"joint_states.effort contains NaN or infinite"),
+    ([1.0, 2.0, float("inf")], r"joint_states.effort contains NaN or infinite"),
+])
+def test_vector_names_the_bad_field(values: list[float], match: str) -> None:
+    with pytest.raises(ValueError, match=match):
+        vector(values, 3, "joint_states.effort")
