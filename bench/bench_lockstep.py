@@ -3,7 +3,8 @@
 Usage (after ``. scripts/env.sh``)::
 
     python bench/bench_lockstep.py [--sim-seconds 3] [--pingpong-seconds 3] [--profile-seconds 2]
-                                   [--realtime-seconds 60] [--top 8] [--workdir DIR]
+                                   [--realtime-seconds 60] [--realtime-scenario triangle-none-pid]
+                                   [--executor single|events] [--no-controller-sim-time] [--top 8] [--workdir DIR]
 
 One run, four parts, each on its own isolated ROS graph (fresh ROS_DOMAIN_ID, localhost discovery):
 
@@ -14,7 +15,8 @@ b) bare ping-pong (bench/pingpong_nodes.py, same executor and messages, no work)
    controller's two back. Prints suite / bare ratios.
 profile: the lockstep graph again with every node under ``python -m cProfile -o`` (run as
    ``python -m <package>.<node>``); top functions by own time, rrr3 functions by cumulative time.
-c) realtime: the three nodes on wall-clock timers at 1 kHz for ``--realtime-seconds`` (0 skips it);
+c) realtime: the three nodes on wall-clock timers at 1 kHz for ``--realtime-seconds`` (0 skips it) on
+   ``--realtime-scenario`` (default triangle-none-pid; a run that reaches a singularity is reported, not fatal);
    period p50/p99/max, missed deadlines (period > 1.5 T) and latency from the controller's stats_file.
 
 Logs, stats files and .prof files stay in the work directory (printed at the end).
@@ -35,12 +37,13 @@ from collections.abc import Callable
 from dataclasses import dataclass
 from pathlib import Path
 
-from rrr3_bringup.matrix import scenario
+from rrr3_bringup.matrix import parse_scenario_name
 from rrr3_ros.launch import NodeProcess, ParamValue, isolated_env
 from rrr3_ros.node_main import EXECUTOR_ENV, EXECUTORS, READY_TEXT
 
 HERE = Path(__file__).resolve().parent
 SCENARIO = ("triangle", "constant", "pid_afc")
+EXIT_SINGULAR = 3  # plant_node's status when the motion reaches the singularity margin
 RATE_LINE = re.compile(r"round trips/s: ([0-9.]+)")
 
 
@@ -75,9 +78,8 @@ def _non_negative(text: str) -> float:
 
 
 def _start(role: NodeRole, workdir: Path, tag: str, env: dict[str, str], params: dict[str, ParamValue],
-           profile: bool) -> NodeProcess:
-    """One suite node with the scenario's parameter files; under cProfile when ``profile``."""
-    files = scenario(*SCENARIO).param_files
+           profile: bool, files: tuple[Path, ...]) -> NodeProcess:
+    """One suite node with the scenario's parameter ``files``; under cProfile when ``profile``."""
     stats = {"stats_file": str(workdir / f"{tag}_{role.key}.json")}
     log = workdir / f"{tag}_{role.key}.log"
     if profile:
@@ -89,13 +91,16 @@ def _start(role: NodeRole, workdir: Path, tag: str, env: dict[str, str], params:
 
 
 def run_graph(workdir: Path, tag: str, mode: str, seconds: float, profile: bool = False, executor: str = "single",
-              controller_sim_time: bool = True) -> dict[str, dict]:
+              controller_sim_time: bool = True, name: str = "-".join(SCENARIO),
+              exit_ok: tuple[int, ...] = (0,)) -> dict[str, dict]:
     """Run plant, controller, trajectory until the plant reaches ``seconds`` of sim time; their stats.
 
     lockstep: the plant starts last (it waits for its readers anyway). realtime: plant, controller, then
     trajectory, each once the previous one spins, so the path's t = 0 (the trajectory's first tick) finds
     the plant braked at rest on the first vertex instead of seconds behind a running setpoint.
+    ``name``: the paper scenario; ``exit_ok``: plant exit statuses accepted (3 = stopped at a singularity).
     """
+    files = parse_scenario_name(name).param_files
     env = isolated_env() | {EXECUTOR_ENV: executor}
     lockstep = mode == "lockstep"
     common: dict[str, ParamValue] = {"timing_mode": mode}
@@ -107,16 +112,16 @@ def run_graph(workdir: Path, tag: str, mode: str, seconds: float, profile: bool 
     procs: dict[str, NodeProcess] = {}
     try:
         for role, params in order:
-            procs[role.key] = _start(role, workdir, tag, env, params, profile)
+            procs[role.key] = _start(role, workdir, tag, env, params, profile, files)
             procs[role.key].wait_for_log(READY_TEXT, timeout=120.0)
         plant = procs[PLANT.key]
         # lockstep under cProfile runs a few times slower; realtime takes >= seconds of wall time.
         status = plant.wait(timeout=60.0 + seconds * (40.0 if profile else 5.0))
-        if status != 0:
+        if status not in exit_ok:
             raise RuntimeError(f"{tag}: plant_node exited with {status}:\n{plant.log_tail()}")
     finally:
         codes = {key: p.stop(timeout=10.0) for key, p in reversed(procs.items())}
-    bad = {key: code for key, code in codes.items() if code != 0}
+    bad = {key: code for key, code in codes.items() if code not in (exit_ok if key == PLANT.key else (0,))}
     if bad:
         raise RuntimeError(f"{tag}: nodes exited with {bad}; logs in {workdir}")
     return {r.key: json.loads((workdir / f"{tag}_{r.key}.json").read_text())
@@ -232,6 +237,8 @@ def main() -> None:
                         help="sim time of the profiled lockstep run, s (0 = no profile)")
     parser.add_argument("--realtime-seconds", type=_non_negative, default=60.0,
                         help="realtime run length (plant sim time at 1 kHz), s (0 = no realtime run)")
+    parser.add_argument("--realtime-scenario", default="triangle-none-pid",
+                        help="paper scenario of the realtime run (a dropped tick holds the last command)")
     parser.add_argument("--top", type=int, default=8, help="functions listed per node in the profile")
     parser.add_argument("--executor", choices=EXECUTORS, default="single",
                         help="executor of every node, suite and ping-pong ($RRR3_EXECUTOR)")
@@ -269,8 +276,11 @@ def main() -> None:
             prof = workdir / f"profile_{role.key}.prof"
             print(f" {role.executable}:\n{profile_summary(prof, prof_stats['plant']['commands'], args.top)}")
     if args.realtime_seconds > 0:
-        rt = run_graph(workdir, "realtime", "realtime", args.realtime_seconds, executor=args.executor)
-        print(f"(c) realtime 1 kHz, {args.realtime_seconds} s:\n{realtime_summary(rt)}")
+        rt = run_graph(workdir, "realtime", "realtime", args.realtime_seconds, executor=args.executor,
+                       name=args.realtime_scenario, exit_ok=(0, EXIT_SINGULAR))
+        plant = rt["plant"]
+        print(f"(c) realtime 1 kHz, {args.realtime_scenario}, {args.realtime_seconds} s asked: plant {plant['state']} "
+              f"at sim time {plant['sim_time']:.3f} s {plant['message']}\n{realtime_summary(rt)}")
     print("load average at end: {:.2f} {:.2f} {:.2f}".format(*os.getloadavg()))
     print(f"work directory: {workdir}")
 

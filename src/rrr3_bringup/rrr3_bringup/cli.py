@@ -54,6 +54,54 @@ def _offline(args: argparse.Namespace) -> int:
     return 0
 
 
+def _progress(i: int, n: int, text: str) -> None:
+    width = 30
+    filled = round(width * i / n) if n else width
+    print(f"\r[{'#' * filled}{'.' * (width - filled)}] {i}/{n} {text:<48}", end="" if i < n else "\n",
+          file=sys.stderr, flush=True)
+
+
+def _ros(args: argparse.Namespace) -> int:
+    """The main job: the matrix (or given scenarios) through the ROS nodes, recorded, then the report."""
+    from rrr3_bringup.analysis import compare, load_run
+    from rrr3_bringup.experiment import ExperimentError, run_scenario
+
+    scenarios = [parse_scenario_name(n) for n in args.scenario] if args.scenario else paper_matrix(False)
+    if args.gravity and not args.scenario:
+        scenarios += paper_matrix(True)
+    out = Path(args.out)
+    runs: list[RunData] = []
+    lines = ["| scenario | status | samples | max abs diff q (rad) | max abs diff tau (Nm) | wall (s) |",
+             "|---|---|---|---|---|---|"]
+    t0 = time.perf_counter()
+    for i, sc in enumerate(scenarios):
+        _progress(i, len(scenarios), sc.name)
+        try:
+            res = run_scenario(sc, out / "runs", mode=args.mode, duration=args.duration)
+        except ExperimentError as exc:
+            print(f"\nrrr3: run failed: {exc}", file=sys.stderr)
+            return 1
+        run = load_run(res.mcap, sc.name)
+        if res.status == "singular":
+            run = RunData(**{**run.arrays(), "name": sc.name, "status": "singular", "message": res.message})
+        runs.append(run)
+        off = run_offline(load_scenario(sc), n_samples=len(run))
+        d = compare(run, off)
+        lines.append(f"| {sc.name} | {res.status} | {len(run)} | {d['max_abs_diff_q']:.3g} | "
+                     f"{d['max_abs_diff_tau_cmd']:.3g} | {res.wall_s:.1f} |")
+    _progress(len(scenarios), len(scenarios), "done")
+    elapsed = time.perf_counter() - t0
+    metrics = write_report([r for r in runs if "gravity" not in r.name], out, f"rrr3 through ROS ({args.mode})")
+    grav = [r for r in runs if "gravity" in r.name]
+    if grav:
+        write_report(grav, out / "gravity", f"rrr3 through ROS ({args.mode}), gravity -y")
+    (out / "ros_vs_offline.md").write_text("# ROS run vs offline runner, same scenario\n\n" + "\n".join(lines) + "\n")
+    print(markdown_table(metrics))
+    print("\n".join(lines))
+    print(f"{len(runs)} runs through ROS in {elapsed:.0f} s; report in {out}/metrics.md", file=sys.stderr)
+    return 0
+
+
 def main(argv: Sequence[str] | None = None) -> int:
     parser = argparse.ArgumentParser(prog="rrr3", description=__doc__)
     sub = parser.add_subparsers(dest="command", required=True)
@@ -63,6 +111,14 @@ def main(argv: Sequence[str] | None = None) -> int:
     off.add_argument("--out", default="results/offline", help="results folder (default results/offline)")
     off.add_argument("--jobs", type=int, default=os.cpu_count() or 1, help="parallel runs (default: cores)")
     off.set_defaults(func=_offline)
+    ros = sub.add_parser("paper", help="the paper matrix (or given scenarios) through the ROS nodes, recorded to "
+                         "MCAP, then the report and the comparison with the offline runner (the main job)")
+    ros.add_argument("scenario", nargs="*", help="names like triangle-constant-pid_afc[-gravity]; default: all")
+    ros.add_argument("--gravity", action="store_true", help="also run the second set with gravity along -y")
+    ros.add_argument("--mode", choices=("lockstep", "realtime"), default="lockstep")
+    ros.add_argument("--duration", type=float, default=0.0, help="stop each run at this sim time (0: path end)")
+    ros.add_argument("--out", default="results/paper", help="results folder (default results/paper)")
+    ros.set_defaults(func=_ros)
     args = parser.parse_args(argv)
     try:
         return int(args.func(args))

@@ -26,7 +26,8 @@ from rrr3_bringup.analysis import RUN_TOPICS
 from rrr3_bringup.mcap_bag import open_recording
 from rrr3_bringup.offline import Scenario, load_scenario
 
-RECORD_TOPICS = (*RUN_TOPICS, "/clock", "/trajectory_done")
+RECORD_TOPICS = (*RUN_TOPICS, "/clock", "/trajectory_done", "/diagnostics")
+LOCKSTEP_TIMEOUT = 5.0  # s of wall time
 EXIT_SINGULAR = 3  # plant_node's status when the motion reached the singularity margin
 _SPECS = {"plant_node": PLANT_PARAMS, "controller_node": CONTROLLER_PARAMS, "trajectory_node": TRAJECTORY_PARAMS}
 _PACKAGES = {"controller_node": "rrr3_control", "trajectory_node": "rrr3_trajectory", "plant_node": "rrr3_sim"}
@@ -81,10 +82,14 @@ def run_scenario(scenario: Scenario, out_root: Path, mode: str = "lockstep", dur
     stats = {n: folder / f"{n}.stats.json" for n in _PACKAGES}
     for f in stats.values():
         f.unlink(missing_ok=True)
+    # Lockstep is a simulation: a loop that stalls for a while on a busy machine is no dead controller,
+    # so the wall-time watchdogs get LOCKSTEP_TIMEOUT there (the hardware-like defaults stay for realtime).
+    watch = {"command_timeout": LOCKSTEP_TIMEOUT} if lock else {}
+    stale = {"stale_timeout": LOCKSTEP_TIMEOUT} if lock else {}
     overrides: dict[str, dict[str, Any]] = {
-        "plant_node": {"timing_mode": mode, "min_subscribers": 2, "duration": duration,
-                       "stats_file": str(stats["plant_node"])},
-        "controller_node": {"timing_mode": mode, "stats_file": str(stats["controller_node"])},
+        "plant_node": {"timing_mode": mode, "min_subscribers": 2, "start_delay": 1.0, "duration": duration,
+                       "stats_file": str(stats["plant_node"]), **watch},
+        "controller_node": {"timing_mode": mode, "stats_file": str(stats["controller_node"]), **stale},
         "trajectory_node": {"timing_mode": mode, "stats_file": str(stats["trajectory_node"])},
     }
     params = used_parameters(scenario, overrides)

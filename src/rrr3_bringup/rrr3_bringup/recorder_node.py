@@ -46,6 +46,7 @@ from rrr3_bringup.mcap_bag import (
 
 DISCOVERY_PERIOD_S = 0.5
 QUEUE_DEPTH = 1000
+TAKE_BATCH = 100  # messages taken per callback beyond the one the executor delivered
 
 
 def offered_qos(profile: QoSProfile) -> OfferedQos:
@@ -168,7 +169,7 @@ class RecorderNode(RunnableNode):
             return
         qos = adapt_request_to_offers([i.qos_profile for i in infos], self._depth)
         self._subs[name] = self.create_subscription(
-            msg_type, name, lambda data, info, topic=name: self._record(topic, data, info),
+            msg_type, name, lambda data, info, topic=name: self._on_message(topic, data, info),
             qos, raw=True,
         )
         self.get_logger().info(f"recording {name} [{type_name}]")
@@ -177,18 +178,26 @@ class RecorderNode(RunnableNode):
         now_ns = self.get_clock().now().nanoseconds
         self._writer.write(topic, data, now_ns, int(info.get("source_timestamp") or now_ns))
 
+    def _on_message(self, topic: str, data: bytes, info: dict[str, Any]) -> None:
+        self._record(topic, data, info)
+        # Take what else is queued right here: one executor round per message costs more than
+        # recording it, and caps the rate the recorder keeps up with.
+        self._take_queued(topic, TAKE_BATCH)
+
+    def _take_queued(self, topic: str, limit: int) -> int:
+        """Record up to ``limit`` messages waiting in ``topic``'s subscription; how many."""
+        sub = self._subs[topic]
+        for taken in range(limit):
+            with sub.handle:
+                item = sub.handle.take_message(sub.msg_type, True)
+            if item is None:
+                return taken
+            self._record(topic, item[0], item[1])
+        return limit
+
     def _drain(self) -> int:
-        """Record what is still queued in the subscriptions; number of messages taken."""
-        taken = 0
-        for topic, sub in self._subs.items():
-            for _ in range(self._depth):
-                with sub.handle:
-                    item = sub.handle.take_message(sub.msg_type, True)
-                if item is None:
-                    break
-                self._record(topic, item[0], item[1])
-                taken += 1
-        return taken
+        """Record what is still queued in all subscriptions; number of messages taken."""
+        return sum(self._take_queued(topic, self._depth) for topic in list(self._subs))
 
     def on_shutdown(self) -> None:
         if self._writer.closed:

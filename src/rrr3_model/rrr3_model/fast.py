@@ -5,9 +5,11 @@ evaluation, 1.2 ms per RK4 step), so 1 kHz simulation ran slower than real time.
 stay the reference; these kernels do the same arithmetic in scalar loops (test_fast.py checks them to
 round-off) and report failures as a status code that the wrappers turn into the numpy path's errors.
 
-Same equations as dynamics.py: the twist-shape matrix T (21 x 3), M = T^T M_total T and
-C thetadot = T^T M_total (Tdot thetadot), G = -T^T W^g (eq. 22), M thetaddot = tau + tau_f - C thetadot - G
-(eq. 23). Tdot thetadot is built as a vector (no 21 x 3 Tdot): only its product with thetadot is used.
+Same equations as dynamics.py, summed body by body instead of through the 21 x 3 matrices: with T_j the
+three rows (omega, v_x, v_y) of body j in the twist-shape matrix T, M = sum_j T_j^T M_j T_j,
+C thetadot = sum_j T_j^T M_j (Tdot_j thetadot) and G = -sum_j T_j^T W_j^g (eq. 22), then
+M thetaddot = tau + tau_f - C thetadot - G (eq. 23). Only the product Tdot thetadot is formed, never Tdot.
+Division follows IEEE rules as in numpy (error_model="numpy"): NaN and inf end in a status code, not an exception.
 
 JIT cache (`cache=True`): the first call in a fresh checkout compiles (seconds, see bench/bench_model.py)
 and writes the machine code to `__pycache__` beside this file (through the colcon symlink install that is
@@ -108,7 +110,7 @@ Work = tuple  # the scratch arrays of `_workspace`
 
 @_jit
 def _workspace() -> Work:
-    """Scratch arrays for the helpers below, allocated once per kernel call (allocation dominated the cost)."""
+    """Scratch arrays of the helpers below, allocated once per kernel call and shared by them."""
     return (
         np.empty((3, 2)), np.empty((3, 2)), np.empty((3, 2)),  # a_i, d_i, b_i
         np.empty((3, 3)), np.empty(3, np.int64),  # LU factors of A (or of M, the Newton Jacobian), pivots
@@ -474,18 +476,24 @@ _MESSAGES = {
 TorqueInput = np.ndarray | Callable[[float], np.ndarray]
 
 
+def _torque(value: object) -> np.ndarray:
+    try:
+        v = np.asarray(value, dtype=float)
+    except (TypeError, ValueError):
+        v = None
+    if v is None or v.shape != (3,):
+        raise ValueError(f"'tau' must have shape (3,) (or be a function of t returning that), got {value!r}")
+    return v
+
+
 def stage_torques(tau: TorqueInput, t: float, dt: float) -> np.ndarray:
     """The (3, 3) torques at t, t + dt/2, t + dt that rk4_step_kernel takes: tau constant (3,) or a function of t."""
+    out = np.empty((3, 3))
     if callable(tau):
-        out = np.array([tau(t), tau(t + 0.5 * dt), tau(t + dt)], dtype=float)
+        for k, h in enumerate((0.0, 0.5 * dt, dt)):
+            out[k] = _torque(tau(t + h))
     else:
-        v = np.asarray(tau, dtype=float)
-        if v.shape != (3,):
-            raise ValueError(f"'tau' must have shape (3,) or be a function of t returning one, got {v.shape}")
-        out = np.empty((3, 3))
-        out[:] = v
-    if out.shape != (3, 3):
-        raise ValueError(f"'tau' must return shape (3,) at every stage time, got {out.shape[1:]}")
+        out[:] = _torque(tau)
     return out
 
 
@@ -509,8 +517,9 @@ def rk4_step(robot: RobotParams, t: float, theta: np.ndarray, theta_dot: np.ndar
     if status == OK:
         return th, thd, ps
     if status == BAD_STATE:
-        for name, value in (("theta", theta), ("theta_dot", theta_dot), ("pose", pose)):
-            as_array(name, value, 3)  # raises, naming the culprit
+        state = {"theta": theta, "theta_dot": theta_dot, "pose": pose}
+        name = next(n for n, v in state.items() if not np.all(np.isfinite(v)))
+        raise ValueError(f"'{name}' contains NaN or infinite values: {state[name]!r}")
     if status == BAD_TORQUE:
         raise ValueError(f"'tau' contains NaN or infinite values: {tau!r}")
     if status == NON_FINITE:

@@ -168,5 +168,10 @@ def load_param_files(paths: Iterable[str | Path], node: str) -> dict[str, Any]:
 
 
 def dump_param_file(nodes: Mapping[str, Mapping[str, ParamValue]]) -> str:
-    """A ROS parameter file text for {node: {param: value}} (dotted names kept flat, which ROS accepts)."""
-    return yaml.safe_dump({n: {"ros__parameters": dict(v)} for n, v in nodes.items()}, sort_keys=False)
+    """A ROS parameter file text for {node: {param: value}} (dotted names kept flat, which ROS accepts).
+
+    Empty lists are left out: rcl cannot type `[]` and would hand the node no value; the node's
+    default (also empty) applies instead.
+    """
+    body = {n: {"ros__parameters": {k: x for k, x in v.items() if x != []}} for n, v in nodes.items()}
+    return yaml.safe_dump(body, sort_keys=False)

@@ -56,6 +56,8 @@ class PlantNode(RunnableNode):
         self.timeout = float(p["command_timeout"])  # type: ignore[arg-type]
         self.duration = float(p["duration"])  # type: ignore[arg-type]
         self.min_subscribers = int(p["min_subscribers"])  # type: ignore[arg-type]
+        self.start_delay = float(p["start_delay"])  # type: ignore[arg-type]
+        self.readers_seen = 0.0
         self.stats_file = str(p["stats_file"])
         self.wall = Clock(clock_type=ClockType.STEADY_TIME)
         q = data_qos()
@@ -153,6 +155,8 @@ class PlantNode(RunnableNode):
         if self.state == "WAITING":
             if (self.pub_js.get_subscription_count() >= self.min_subscribers
                     and self.count_publishers("joint_commands") >= 1):
+                self.readers_seen = self.readers_seen or now
+            if self.readers_seen and now - self.readers_seen >= self.start_delay:
                 self.set_state("RUNNING")
                 self.last_command_wall = now
                 self.publish_sample()

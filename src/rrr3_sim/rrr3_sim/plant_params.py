@@ -38,6 +38,8 @@ PLANT_PARAMS: tuple[ParamSpec, ...] = (
     ParamSpec("command_timeout", 0.1, "s without a valid command before the safe state (zero torque); "
               "wall time in realtime mode", min=1e-3),
     ParamSpec("min_subscribers", 1, "lockstep: joint_states readers to wait for before the first sample", min=0),
+    ParamSpec("start_delay", 0.0, "lockstep: wall seconds to wait once the readers are there, so that every "
+              "endpoint of a slower participant (the recorder) has matched too", min=0.0, max=60.0),
     ParamSpec("stats_file", "", "write a JSON summary (messages published per topic) here at exit"),
     ParamSpec("duration", 0.0, "stop the simulation at this time, s (0 = run until stopped)", min=0.0),
     ParamSpec("disturbance.constant", [0.0, 0.0, 0.0], "constant disturbance torque per joint, N m", length=3),
