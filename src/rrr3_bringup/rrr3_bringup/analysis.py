@@ -84,3 +84,34 @@ def compare(ros: RunData, offline: RunData) -> dict[str, float]:
 
 def load_runs(paths: Sequence[str | Path]) -> list[RunData]:
     return [load_run(p) for p in paths]
+
+
+LOOP_KEYS = ("period_p50_s", "period_max_s", "compute_mean_s", "latency_p50_s", "latency_p99_s", "missed_deadlines",
+             "ticks")
+
+
+def loop_diagnostics(path: str | Path) -> dict[str, np.ndarray]:
+    """The controller's loop statistics over the run, one row per /diagnostics window (10 Hz wall).
+
+    Arrays: `t` (log time, s, from the first window), and LOOP_KEYS. Raises MissingTopicError when the
+    recording has no /diagnostics.
+    """
+    rows: list[list[float]] = []
+    times: list[int] = []
+    with open_recording(Path(path)) as rec:
+        if "/diagnostics" not in rec.topics():
+            from rrr3_bringup.mcap_bag import MissingTopicError
+
+            raise MissingTopicError(f"recording '{path}' has no topic '/diagnostics'")
+        for log_ns, _pub, msg in rec.messages("/diagnostics"):
+            for st in msg.status:
+                if not st.name.startswith("controller_node"):
+                    continue
+                values = {kv.key: kv.value for kv in st.values}
+                if all(k in values for k in LOOP_KEYS):
+                    times.append(log_ns)
+                    rows.append([float(values[k]) for k in LOOP_KEYS])
+    data = np.asarray(rows, dtype=float).reshape(-1, len(LOOP_KEYS))
+    out = {k: data[:, i] for i, k in enumerate(LOOP_KEYS)}
+    out["t"] = (np.asarray(times, dtype=float) - (times[0] if times else 0)) * 1e-9
+    return out

@@ -102,6 +102,41 @@ def _ros(args: argparse.Namespace) -> int:
     return 0
 
 
+def _analyse(args: argparse.Namespace) -> int:
+    """Report (tables, figures, loop diagnostics) from recordings; with --offline, the comparison too."""
+    from rrr3_bringup.analysis import compare, load_run, loop_diagnostics
+    from rrr3_bringup.report import loop_figure
+
+    out = Path(args.out)
+    out.mkdir(parents=True, exist_ok=True)
+    runs = []
+    lines = ["| run | samples | max abs diff q (rad) | max abs diff tau (Nm) |", "|---|---|---|---|"]
+    for f in args.recording:
+        path = Path(f)
+        name = path.parent.name if path.name == "run.mcap" else path.stem
+        run = load_run(path, name)
+        runs.append(run)
+        try:
+            diag = loop_diagnostics(path)
+            if diag["t"].size:
+                loop_figure(name, diag, 1e-3, out)
+        except ValueError as exc:
+            print(f"rrr3 analyse: {name}: no loop diagnostics: {exc}", file=sys.stderr)
+        if args.offline:
+            params = path.parent / "params.yaml"
+            if not params.is_file():
+                raise ValueError(f"--offline needs the run's params.yaml beside '{path}'")
+            off = run_offline(load_scenario(Scenario(name, (params,))), n_samples=len(run))
+            d = compare(run, off)
+            lines.append(f"| {name} | {len(run)} | {d['max_abs_diff_q']:.3g} | {d['max_abs_diff_tau_cmd']:.3g} |")
+    metrics = write_report(runs, out, "rrr3 analysis of recordings")
+    print(markdown_table(metrics))
+    if args.offline:
+        (out / "ros_vs_offline.md").write_text("\n".join(lines) + "\n")
+        print("\n".join(lines))
+    return 0
+
+
 def main(argv: Sequence[str] | None = None) -> int:
     parser = argparse.ArgumentParser(prog="rrr3", description=__doc__)
     sub = parser.add_subparsers(dest="command", required=True)
@@ -119,6 +154,11 @@ def main(argv: Sequence[str] | None = None) -> int:
     ros.add_argument("--duration", type=float, default=0.0, help="stop each run at this sim time (0: path end)")
     ros.add_argument("--out", default="results/paper", help="results folder (default results/paper)")
     ros.set_defaults(func=_ros)
+    ana = sub.add_parser("analyse", help="metrics, figures and loop diagnostics from MCAP recordings")
+    ana.add_argument("recording", nargs="+", help="run.mcap files (a run folder's params.yaml is used by --offline)")
+    ana.add_argument("--offline", action="store_true", help="compare each run with the offline runner")
+    ana.add_argument("--out", default="results/analysis", help="results folder (default results/analysis)")
+    ana.set_defaults(func=_analyse)
     args = parser.parse_args(argv)
     try:
         return int(args.func(args))

@@ -71,8 +71,13 @@ def _wait_ready(p: NodeProcess, timeout: float) -> None:
 
 
 def run_scenario(scenario: Scenario, out_root: Path, mode: str = "lockstep", duration: float = 0.0,
-                 timeout: float = 600.0, domain_id: int | None = None) -> RunResult:
-    """Run one scenario through ROS; returns the result (status 'failed' raises ExperimentError after cleanup)."""
+                 timeout: float = 600.0, domain_id: int | None = None, executor: str = "events") -> RunResult:
+    """Run one scenario through ROS; returns the result (status 'failed' raises ExperimentError after cleanup).
+
+    `executor`: the rclpy executor of plant, controller and trajectory (`events` measured 1.6x faster in
+    lockstep than `single`, bench/bench_lockstep.py; the recorder always uses `single`, as it needs the
+    message info that this EventsExecutor cannot give).
+    """
     if mode not in ("lockstep", "realtime"):
         raise ValueError(f"mode must be lockstep or realtime, got {mode!r}")
     load_scenario(scenario)  # refuse a bad scenario before starting anything
@@ -108,8 +113,8 @@ def run_scenario(scenario: Scenario, out_root: Path, mode: str = "lockstep", dur
         for node, pkg in _PACKAGES.items():
             sim = {"use_sim_time": True} if lock and node != "plant_node" else {}
             procs[node] = NodeProcess.from_package(
-                pkg, node, folder / f"{node}.log", env=env, name=node, params_files=[folder / "params.yaml"],
-                parameters=sim)
+                pkg, node, folder / f"{node}.log", env={**env, "RRR3_EXECUTOR": executor}, name=node,
+                params_files=[folder / "params.yaml"], parameters=sim)
         for node in _PACKAGES:
             _wait_ready(procs[node], 60.0)
         result.status, result.message = _wait_for_end(procs, timeout)

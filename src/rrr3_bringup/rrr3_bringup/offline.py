@@ -16,11 +16,11 @@ import numpy as np
 from rrr3_control.controller import JointController, JointMeasurement, JointSetpoint
 from rrr3_control.controller_params import controller_config
 from rrr3_model.kinematics import SingularityError
-from rrr3_ros.param_spec import load_param_files
+from rrr3_ros.param_spec import load_param_files, validate_params
 from rrr3_ros.timebase import wire_time
 from rrr3_sim.plant_params import PlantSetup, plant_setup
 from rrr3_trajectory.setpoints import TrajectoryGenerator
-from rrr3_trajectory.trajectory_params import trajectory_setup
+from rrr3_trajectory.trajectory_params import TRAJECTORY_PARAMS, trajectory_setup
 
 from rrr3_bringup.run_data import RunData
 
@@ -53,6 +53,12 @@ def load_scenario(scenario: Scenario) -> ScenarioSetup:
     plant = plant_setup(load_param_files(files, "plant_node"))
     _, ctrl = controller_config(load_param_files(files, "controller_node"))
     traj = trajectory_setup(load_param_files(files, "trajectory_node"), plant.robot)
+    period = float(validate_params(TRAJECTORY_PARAMS, load_param_files(files, "trajectory_node"))["publish_period"])
+    if abs(period - plant.config.control_period) > 1e-15:
+        raise ValueError(
+            f"scenario '{scenario.name}': trajectory_node.publish_period {period} differs from "
+            f"plant_node.control_period {plant.config.control_period}"
+        )
     if abs(ctrl.dt - plant.config.control_period) > 1e-15:
         raise ValueError(
             f"scenario '{scenario.name}': controller_node.control_period {ctrl.dt} differs from "

@@ -6,11 +6,14 @@ Parameters: ``output`` (path ending in .mcap, must not exist unless ``overwrite`
 (names to record; empty = every non-hidden topic, the graph re-checked every
 ``discovery_period_s``); ``flush_period_s`` and ``chunk_size`` (the flush bound below);
 ``queue_depth`` (subscription keep-last depth); ``custom_data`` ("key=value" strings stored in
-the rosbag2 metadata); ``use_sim_time`` (log times then follow ``/clock``).
+the rosbag2 metadata); ``use_sim_time`` (log times then follow ``/clock``, 0 before its first
+message).
 
 Each topic is subscribed raw with the publishers' type and a QoS that matches all their offers
 (as ``ros2 bag record`` does); the offers themselves go into the file. Log time = receive time
-on the node clock, publish time = the DDS source timestamp.
+on the node clock, publish time = the DDS source timestamp. A callback also takes what else is
+queued on its topic (up to ``TAKE_BATCH``): the executor round per message was the bottleneck
+(bench/bench_recorder.py: zero loss up to ~2 k msg/s before, ~12 k msg/s after).
 
 Stop with one SIGINT or SIGTERM: the recorder takes what is still queued in its subscriptions,
 writes the footer and logs the per-topic counts. Loss bound on SIGKILL (or power cut after the OS

@@ -96,6 +96,33 @@ def disturbance_figure(run: RunData, out: Path) -> Path:
     return path
 
 
+def loop_figure(name: str, diag: dict[str, np.ndarray], period: float, out: Path) -> Path:
+    """The controller's loop diagnostics: achieved period, latency and missed deadlines per window."""
+    fig, (a1, a2, a3) = plt.subplots(3, 1, figsize=(7, 6), sharex=True)
+    t = diag["t"]
+    a1.plot(t, 1e3 * diag["period_p50_s"], label="period p50")
+    a1.plot(t, 1e3 * diag["period_max_s"], label="period max", alpha=0.7)
+    a1.axhline(1e3 * period, color="k", ls="--", lw=0.8, label="nominal")
+    a1.set_ylabel("period (ms)")
+    a2.plot(t, 1e3 * diag["latency_p50_s"], label="latency p50")
+    a2.plot(t, 1e3 * diag["latency_p99_s"], label="latency p99", alpha=0.7)
+    a2.plot(t, 1e3 * diag["compute_mean_s"], label="compute mean", alpha=0.7)
+    a2.set_ylabel("ms")
+    a3.bar(t, diag["missed_deadlines"], width=0.08, color="tab:red")
+    a3.set_ylabel("missed / window")
+    a3.set_xlabel("wall time of the window (s)")
+    for a in (a1, a2):
+        a.legend(fontsize=8)
+    for a in (a1, a2, a3):
+        a.grid(alpha=0.3)
+    a1.set_title(f"Controller loop: {name}")
+    path = out / f"loop_{name}.png"
+    fig.tight_layout()
+    fig.savefig(path, dpi=110)
+    plt.close(fig)
+    return path
+
+
 def write_report(runs: Sequence[RunData], out: Path, title: str = "rrr3 results") -> list[Metrics]:
     """Write metrics.md/.csv/.json and every figure into `out`; returns the metrics."""
     out.mkdir(parents=True, exist_ok=True)

@@ -157,6 +157,7 @@ class ControllerNode(RunnableNode):
                 del buf[min(buf)]
 
     def realtime_tick(self) -> None:
+        self.stats.tick(time.monotonic())
         if self.stale or not self.js or not self.acc or not self.sp:
             return
         stamp = max(self.js)
@@ -181,7 +182,9 @@ class ControllerNode(RunnableNode):
         done = time.monotonic()
         now_ns = self.get_clock().now().nanoseconds
         latency = done - received if self.lockstep else (now_ns - stamp) * 1e-9
-        self.stats.record(done, time.perf_counter() - t0, latency)
+        if self.lockstep:
+            self.stats.tick(done)
+        self.stats.record(time.perf_counter() - t0, latency)
 
     # --- supervision ----------------------------------------------------------------------
     def watchdog(self) -> None:
@@ -192,7 +195,8 @@ class ControllerNode(RunnableNode):
             self.get_logger().error(
                 f"sensor data stale: nothing on joint_states for {now - self.last_sensor_wall:.3f} s "
                 f"(stale_timeout {self.stale_timeout} s): no commands until it returns")
-        self.publish_diagnostics()
+        if self.last_sensor_wall is not None:  # nothing to report before the loop runs
+            self.publish_diagnostics()
 
     def publish_diagnostics(self) -> None:
         w = self.stats.window()

@@ -19,15 +19,19 @@ class LoopStats:
         self.skipped = 0
         self._mark = 0
 
-    def record(self, t_wall: float, compute_s: float, latency_s: float) -> None:
+    def tick(self, t_wall: float) -> None:
+        """A loop iteration began (realtime: every timer tick; lockstep: every command)."""
         if self.last_tick is not None:
             self.periods.append(t_wall - self.last_tick)
         self.last_tick = t_wall
+
+    def record(self, compute_s: float, latency_s: float) -> None:
+        """A command was computed in `compute_s`, `latency_s` after its sensor sample."""
         self.compute.append(compute_s)
         self.latency.append(latency_s)
 
     def skip(self) -> None:
-        """A timer tick with no new sensor sample (realtime): counted, no command sent."""
+        """A realtime tick with no new sensor sample: counted; no command (the plant holds the last one)."""
         self.skipped += 1
 
     @staticmethod

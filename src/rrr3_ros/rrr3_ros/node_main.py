@@ -2,8 +2,8 @@
 
 Every rrr3 node's ``main()`` is ``sys.exit(run_node(MyNode))``. The contract:
 
-* One SIGINT or SIGTERM ends the process with status 0 within about 0.1 s plus the node's
-  ``on_shutdown()``: the executor is driven by ``spin_once`` with a short timeout, so the
+* One SIGINT or SIGTERM ends the process with status 0, in 0.16-0.22 s measured plus the
+  node's ``on_shutdown()``: the executor is driven by ``spin_once`` with a short timeout, so the
   Python-level handler runs even when no ROS work arrives (rclpy's own handlers are disabled;
   with them a background process often stayed blocked in the wait).
 * An exception while constructing the node (bad parameter, missing file) prints one line
@@ -157,6 +157,10 @@ def run_node(
     except Exception:
         traceback.print_exc()
         code = EXIT_CALLBACK_ERROR
+    # Stopping now: a second signal must not kill the clean-up half way (rclpy's shutdown restores the
+    # default handlers, under which a SIGINT 0.1 s later ended the process with status -2).
+    signal.signal(signal.SIGINT, signal.SIG_IGN)
+    signal.signal(signal.SIGTERM, signal.SIG_IGN)
     if not _call_on_shutdown(node, prog):
         code = code or EXIT_CALLBACK_ERROR
     requested = getattr(node, "requested_exit_code", None)

@@ -2,6 +2,7 @@
 
 from __future__ import annotations
 
+import array
 from collections.abc import Callable, Sequence
 from typing import Any
 
@@ -46,7 +47,8 @@ def declare_params(node: Node, specs: Sequence[ParamSpec]) -> dict[str, ParamVal
     values: dict[str, ParamValue] = {}
     for spec in specs:
         p = node.declare_parameter(spec.name, spec.default, _descriptor(spec))
-        values[spec.name] = spec.check(p.value, where)
+        value = list(p.value) if isinstance(p.value, array.array) else p.value
+        values[spec.name] = spec.check(value, where)
     return values
 
 
@@ -61,8 +63,9 @@ def on_param_change(node: Node, specs: Sequence[ParamSpec], apply: Callable[[dic
             spec = by_name.get(p.name)
             if spec is None:
                 continue
+            value = list(p.value) if isinstance(p.value, array.array) else p.value  # rclpy arrays
             try:
-                accepted[p.name] = spec.check(p.value, where)
+                accepted[p.name] = spec.check(value, where)
             except ParamError as exc:
                 node.get_logger().warning(f"refused: {exc}")
                 return SetParametersResult(successful=False, reason=str(exc))

@@ -8,7 +8,8 @@ true injected torque, for analysis only), `/clock` in lockstep and `/diagnostics
 `joint_commands` (sensor_msgs/JointState, effort per named joint).
 
 Timing: lockstep advances one control period per valid command whose stamp answers the current
-sample (deterministic); realtime steps on a wall timer with the latest command held.
+sample (deterministic); realtime steps on a wall timer with the latest command held. Both start
+(WAITING -> RUNNING) once `min_subscribers` joint_states readers and a joint_commands publisher matched.
 Safe state: when no valid command arrives for `command_timeout` (wall time), the drives are disabled
 (zero torque) and the brakes hold the mechanism still: integration pauses, the frozen sample (velocity
 and effort zero) is republished at 10 Hz, and /diagnostics says SAFE_STOP. A valid command resumes.
@@ -82,7 +83,7 @@ class PlantNode(RunnableNode):
             self.create_timer(0.02, self.lockstep_watchdog, clock=self.wall)
         else:
             self.create_timer(self.plant.config.control_period, self.realtime_tick, clock=self.wall)
-        self.create_timer(1.0, self.publish_diagnostics, clock=self.wall)
+        self.create_timer(1.0, self.periodic_diagnostics, clock=self.wall)
         self.get_logger().info(
             f"plant {p['timing_mode']}: period {self.plant.config.control_period} s, physics "
             f"{self.plant.config.physics_dt} s, disturbance {self.setup.disturbance.describe()}"
@@ -153,13 +154,7 @@ class PlantNode(RunnableNode):
     def lockstep_watchdog(self) -> None:
         now = time.monotonic()
         if self.state == "WAITING":
-            if (self.pub_js.get_subscription_count() >= self.min_subscribers
-                    and self.count_publishers("joint_commands") >= 1):
-                self.readers_seen = self.readers_seen or now
-            if self.readers_seen and now - self.readers_seen >= self.start_delay:
-                self.set_state("RUNNING")
-                self.last_command_wall = now
-                self.publish_sample()
+            self.start_when_wired(now)
             return
         if self.state == "RUNNING":
             if self.commands == 0:
@@ -170,12 +165,21 @@ class PlantNode(RunnableNode):
         elif self.state == "SAFE_STOP" and now - self.last_sample_wall > SAFE_REPUBLISH_S:
             self.publish_sample()
 
-    def realtime_tick(self) -> None:
-        now = time.monotonic()
-        if self.state == "WAITING":
+    def start_when_wired(self, now: float) -> None:
+        """Leave WAITING once the loop is wired (readers and a commander matched, then start_delay):
+        starting earlier loses samples (lockstep) or runs into the command timeout (realtime)."""
+        if (self.pub_js.get_subscription_count() >= self.min_subscribers
+                and self.count_publishers("joint_commands") >= 1):
+            self.readers_seen = self.readers_seen or now
+        if self.readers_seen and now - self.readers_seen >= self.start_delay:
             self.set_state("RUNNING")
             self.last_command_wall = now
             self.publish_sample()
+
+    def realtime_tick(self) -> None:
+        now = time.monotonic()
+        if self.state == "WAITING":
+            self.start_when_wired(now)
             return
         if self.state == "RUNNING" and now - self.last_command_wall > self.timeout:
             self.enter_safe_stop(now - self.last_command_wall)
@@ -218,6 +222,10 @@ class PlantNode(RunnableNode):
         self.state = state
         self.status_message = message
         self.publish_diagnostics()
+
+    def periodic_diagnostics(self) -> None:
+        if self.state != "WAITING":  # readers (the recorder) are matched once the loop runs
+            self.publish_diagnostics()
 
     def publish_diagnostics(self) -> None:
         level = {"SINGULAR": DiagnosticStatus.ERROR, "SAFE_STOP": DiagnosticStatus.WARN}.get(

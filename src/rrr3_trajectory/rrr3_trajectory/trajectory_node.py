@@ -4,7 +4,8 @@ Publishes `joint_setpoint` (trajectory_msgs/JointTrajectory with one point: posi
 accelerations), `desired_pose` (geometry_msgs/PoseStamped) and, once the path is complete,
 `trajectory_done` (std_msgs/Bool true, transient local, so a late orchestrator sees it too).
 lockstep: one setpoint per `/clock` message, stamped with it (driven by messages: sim-time timers
-skip ticks when /clock runs fast). realtime: a wall timer at `publish_period`, t from the first tick.
+skip ticks when /clock runs fast). realtime: a wall timer at `publish_period`; the path holds its start
+point until a plant publishes joint_states, and t runs from then.
 An unreachable or near-singular path is refused at start-up (exit status 2, the reason on stderr).
 """
 
@@ -22,7 +23,7 @@ from rrr3_ros.messages import from_stamp, joint_point, pose_stamped
 from rrr3_ros.node_main import RunnableNode, run_node
 from rrr3_ros.params import declare_params
 from rrr3_ros.qos import clock_qos, data_qos
-from rrr3_ros.timebase import ns_to_seconds
+from rrr3_ros.timebase import ns_to_seconds, seconds_to_ns
 from std_msgs.msg import Bool
 from trajectory_msgs.msg import JointTrajectory
 
@@ -46,6 +47,9 @@ class TrajectoryNode(RunnableNode):
         self.published = {"joint_setpoint": 0, "desired_pose": 0, "trajectory_done": 0}
         self.announced = False
         self.start_ns: int | None = None
+        self.period_ns = seconds_to_ns(float(p["publish_period"]))  # type: ignore[arg-type]
+        self.ahead_ns = -1
+        self.last_clock_ns = -1
         if p["timing_mode"] == "lockstep":
             self.create_subscription(ClockMsg, "/clock", self.on_clock, clock_qos())
         else:
@@ -56,12 +60,22 @@ class TrajectoryNode(RunnableNode):
             f"{self.traj.measures.serial.min():.3f} (serial)")
 
     def on_clock(self, msg: ClockMsg) -> None:
+        """Stream one period ahead: the setpoint for the next tick is on the wire before that tick's
+        sample, so the controller never waits for this node (the current one only if it was not sent:
+        the first tick, or a resent sample nobody answered)."""
         ns = from_stamp(msg.clock)
-        self.publish(ns, ns_to_seconds(ns))
+        if ns != self.ahead_ns or ns == self.last_clock_ns:
+            self.publish(ns, ns_to_seconds(ns))
+        self.last_clock_ns = ns
+        self.ahead_ns = ns + self.period_ns
+        self.publish(self.ahead_ns, ns_to_seconds(self.ahead_ns))
 
     def on_timer(self) -> None:
         now = self.get_clock().now().nanoseconds
         if self.start_ns is None:
+            if self.count_publishers("joint_states") == 0:
+                self.publish(now, 0.0)  # hold the start point until the plant runs
+                return
             self.start_ns = now
         self.publish(now, ns_to_seconds(now - self.start_ns))
 

@@ -15,7 +15,8 @@ NODE_PARAMS: tuple[ParamSpec, ...] = (
     ParamSpec("joint_names", ["joint1", "joint2", "joint3"], "actuated joints, in setpoint order", length=3),
     ParamSpec("timing_mode", "lockstep", "lockstep: one setpoint per /clock tick; realtime: wall-clock timer",
               choices=("lockstep", "realtime")),
-    ParamSpec("publish_period", 0.001, "realtime: setpoint period, s", min=1e-5, max=1.0),
+    ParamSpec("publish_period", 0.001, "setpoint period, s: the realtime timer's period; in lockstep the "
+              "look-ahead (must equal the plant's control_period)", min=1e-5, max=1.0),
     ParamSpec("stats_file", "", "write a JSON summary (messages published) here at exit"),
     ParamSpec("robot_file", "", "robot YAML file; empty = the paper's robot"),
 )
