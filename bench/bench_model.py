@@ -82,8 +82,9 @@ def profile_numpy_step(robot: RobotParams, s: State, steps: int) -> None:
     prof.runcall(integrate, robot, s, steps, "numpy")
     stats = pstats.Stats(prof).stats  # {(file, line, name): (prim calls, calls, tottime, cumtime, callers)}
     total = sum(v[2] for v in stats.values())
-    print(f"  top {TOP} by own time (cProfile, {steps} steps; profiling inflates the total to "
-          f"{total / steps * 1e6:.0f} us/step):")
+    calls = sum(v[1] for v in stats.values())
+    print(f"  cProfile, {steps} steps: {calls / steps:.0f} function calls per step, {total / calls * 1e6:.2f} us each "
+          f"on average (profiling inflates the step to {total / steps * 1e6:.0f} us); top {TOP} by own time:")
     print(f"  {'own us/step':>11} {'share':>6} {'calls/step':>10} {'cum us/step':>11}  function")
     for (file, line, name), (_, calls, tot, cum, _) in sorted(stats.items(), key=lambda kv: -kv[1][2])[:TOP]:
         where = name if file == "~" else f"{name} ({Path(file).parent.name}/{Path(file).name}:{line})"

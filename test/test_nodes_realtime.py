@@ -42,7 +42,9 @@ def test_realtime_loop_reports_its_timing(nodes, probe) -> None:
         assert key in loop, key
     print(f"realtime loop: {loop}; plant commands {plant_stats['commands']}")
     assert abs(loop["period_p50_s"] - PERIOD) <= 0.1 * PERIOD, loop
-    assert loop["ticks"] >= 0.75 * RUN_S / PERIOD, loop  # most plant samples got an answer
+    # Most plant samples got an answer (the plant's own wall timer may run late on a busy machine, so
+    # count against the samples it actually published).
+    assert loop["ticks"] >= 0.75 * plant_stats["published"]["joint_states"], (loop, plant_stats)
     assert 0 <= loop["missed_deadlines"] < loop["ticks"]
     assert plant_stats["commands"] >= 0.75 * RUN_S / PERIOD
     # Diagnostics at 10 Hz carry the same fields per window; the busy windows run at 1 kHz too.

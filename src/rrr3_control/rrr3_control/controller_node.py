@@ -49,9 +49,11 @@ class ControllerNode(RunnableNode):
         self.stale_timeout = float(self.params["stale_timeout"])  # type: ignore[arg-type]
         self.stats_file = str(self.params["stats_file"])
         q = data_qos()
-        self.create_subscription(JointState, "joint_states", self.on_joint_state, q)
-        self.create_subscription(JointTrajectory, "joint_accelerations", self.on_acceleration, q)
-        self.create_subscription(JointTrajectory, "joint_setpoint", self.on_setpoint, q)
+        # realtime: only the newest sample matters (a backlog would add latency); lockstep: every one.
+        qs = q if self.lockstep else data_qos(1)
+        self.create_subscription(JointState, "joint_states", self.on_joint_state, qs)
+        self.create_subscription(JointTrajectory, "joint_accelerations", self.on_acceleration, qs)
+        self.create_subscription(JointTrajectory, "joint_setpoint", self.on_setpoint, qs)
         self.pub_cmd = self.create_publisher(JointState, "joint_commands", q)
         self.pub_afc = self.create_publisher(JointState, "afc_estimate", q)
         self.pub_diag = self.create_publisher(DiagnosticArray, "/diagnostics", q)
@@ -195,10 +197,11 @@ class ControllerNode(RunnableNode):
             self.get_logger().error(
                 f"sensor data stale: nothing on joint_states for {now - self.last_sensor_wall:.3f} s "
                 f"(stale_timeout {self.stale_timeout} s): no commands until it returns")
-        if self.last_sensor_wall is not None:  # nothing to report before the loop runs
-            self.publish_diagnostics()
+        self.publish_diagnostics()
 
     def publish_diagnostics(self) -> None:
+        if self.pub_diag.get_subscription_count() == 0:
+            return  # nobody listens yet (a recorder still discovering us): nothing is published, or lost
         w = self.stats.window()
         level = DiagnosticStatus.ERROR if self.stale else DiagnosticStatus.OK
         st = DiagnosticStatus(level=level, name="controller_node: loop", hardware_id="rrr3_control",

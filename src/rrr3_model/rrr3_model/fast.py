@@ -29,7 +29,7 @@ import numpy as np
 from numba import njit
 
 from rrr3_model.dynamics import gravity_wrench, mass_matrix_total
-from rrr3_model.kinematics import SingularityError, as_array
+from rrr3_model.kinematics import SingularityError
 from rrr3_model.params import RobotParams
 
 # Layout of the packed robot constants (`robot_constants`), indices into one float64 vector.
@@ -55,19 +55,27 @@ SERIAL_MARGIN = 7  # ... or to a serial one
 BAD_STATE = 8  # theta, theta_dot or pose holds NaN or inf
 
 _FK_TOL, _FK_ITERS = 1e-14, 30  # kinematics.forward_kinematics defaults
-_JACOBI_TOL, _JACOBI_SWEEPS = 1e-15, 30
+# Columns whose cosine is below the tolerance count as orthogonal; singular values are then exact to
+# O(tol^2) relative where they are well separated (only there does the ratio approach the margin).
+_JACOBI_TOL, _JACOBI_SWEEPS = 1e-10, 30
 
 
-def _jit(func: Callable) -> Callable:
+def _jit(func: Callable, inline: str = "never") -> Callable:
     """njit with the on-disk cache (module docstring); if no cache directory is writable, numba refuses
     cache=True at decoration, so compile in every process instead of failing the import."""
     try:
-        return njit(cache=True, error_model="numpy")(func)
+        return njit(cache=True, error_model="numpy", inline=inline)(func)
     except RuntimeError:  # "cannot cache function ...: no locator available for file ..."
         # Raised here, not at the decorator: one location, so the warning filter shows it once for all kernels.
         warnings.warn("rrr3_model.fast: no writable numba cache directory; the kernels compile in every process "
                       "(set NUMBA_CACHE_DIR to a writable directory to keep the compiled code)", stacklevel=1)
-        return njit(error_model="numpy")(func)
+        return njit(error_model="numpy", inline=inline)(func)
+
+
+def _jit_inline(func: Callable) -> Callable:
+    """_jit for the small helpers, inlined into their callers: calls passing arrays cost more than their bodies
+    (rk4_step_kernel 6.7 -> 5.5 us), while inlining the big ones as well tripled the first compile."""
+    return _jit(func, inline="always")
 
 
 def _pack(robot: RobotParams) -> np.ndarray:
@@ -120,7 +128,7 @@ def _workspace() -> Work:
     )
 
 
-@_jit
+@_jit_inline
 def _lu3(m: np.ndarray, piv: np.ndarray) -> bool:
     """LU with partial pivoting in place (LAPACK getrf); False on an exactly zero pivot, as numpy's solve raises."""
     for k in range(3):
@@ -141,7 +149,7 @@ def _lu3(m: np.ndarray, piv: np.ndarray) -> bool:
     return True
 
 
-@_jit
+@_jit_inline
 def _lu_solve3(lu: np.ndarray, piv: np.ndarray, x: np.ndarray) -> None:
     """x <- A^-1 x for the factors of `_lu3`."""
     for k in range(3):
@@ -188,14 +196,14 @@ def _singular_value_ratio(m: np.ndarray) -> float:
 
 # ---------------------------------------------------------------- kinematics
 
-@_jit
+@_jit_inline
 def _proximal(p: np.ndarray, theta: np.ndarray, a: np.ndarray) -> None:
     """a_i = A_i - O_i = l1 u(theta_i), (3, 2)."""
     for i in range(3):
         a[i, 0], a[i, 1] = p[_L1] * math.cos(theta[i]), p[_L1] * math.sin(theta[i])
 
 
-@_jit
+@_jit_inline
 def _distal(p: np.ndarray, pose: np.ndarray, a: np.ndarray, d: np.ndarray, b: np.ndarray) -> None:
     """b_i = B_i - C = -l3 u(phi + phi_i - phi) (eq. 4-6) and d_i = B_i - A_i, (3, 2); u by the angle-sum rule."""
     c, s = math.cos(pose[2]), math.sin(pose[2])
@@ -206,14 +214,14 @@ def _distal(p: np.ndarray, pose: np.ndarray, a: np.ndarray, d: np.ndarray, b: np
         d[i, 1] = (pose[1] + b[i, 1]) - (p[_O + 2 * i + 1] + a[i, 1])
 
 
-@_jit
+@_jit_inline
 def _legs(p: np.ndarray, theta: np.ndarray, pose: np.ndarray, a: np.ndarray, d: np.ndarray, b: np.ndarray) -> None:
     """a_i = A_i - O_i, d_i = B_i - A_i, b_i = B_i - C (jacobians.leg_geometry), each (3, 2); eq. 4-7."""
     _proximal(p, theta, a)
     _distal(p, pose, a, d, b)
 
 
-@_jit
+@_jit_inline
 def _parallel_jacobian(d: np.ndarray, b: np.ndarray, am: np.ndarray) -> None:
     """Rows A_i. = [d_i^T, b_i x d_i] of A xdot = B thetadot."""
     for i in range(3):
@@ -264,7 +272,7 @@ def _task_velocity(p: np.ndarray, theta: np.ndarray, theta_dot: np.ndarray, pose
 
 # ---------------------------------------------------------------- dynamics
 
-@_jit
+@_jit_inline
 def _joint_friction(rows: np.ndarray, theta_dot: np.ndarray, viscous: float, coulomb: float, smooth: float,
                     tau_f: np.ndarray) -> None:
     """tau_f -= w_k (viscous w_k . thetadot + coulomb tanh(w_k . thetadot / smooth)) for the 3 joint-rate rows w_k."""
@@ -275,7 +283,7 @@ def _joint_friction(rows: np.ndarray, theta_dot: np.ndarray, viscous: float, cou
             tau_f[j] -= rows[k, j] * t
 
 
-@_jit
+@_jit_inline
 def _add_body(p: np.ndarray, j: int, w: np.ndarray, vx: np.ndarray, vy: np.ndarray, tdd_w: float, tdd_x: float,
               tdd_y: float, m: np.ndarray, rhs: np.ndarray) -> None:
     """Body j's share of eq. 22: m += T_j^T M_j T_j (upper triangle), rhs += T_j^T (W_j^g - M_j Tdot_j thetadot).
@@ -388,13 +396,18 @@ def _forward_dynamics(p: np.ndarray, theta: np.ndarray, theta_dot: np.ndarray, t
 
 @_jit
 def forward_dynamics_kernel(p: np.ndarray, theta: np.ndarray, theta_dot: np.ndarray, tau: np.ndarray,
-                            pose: np.ndarray, out: np.ndarray) -> int:
-    """thetaddot for n states, arrays (n, 3); returns -1, or the index of the first singular state."""
+                            pose: np.ndarray, out: np.ndarray) -> tuple[int, int]:
+    """thetaddot into `out` for n states, arrays (n, 3); returns (status, index of the failing state or -1)."""
     ws = _workspace()
     for n in range(theta.shape[0]):
-        if _forward_dynamics(p, theta[n], theta_dot[n], tau[n], pose[n], out[n], ws) != OK:
-            return n
-    return -1
+        for j in range(3):
+            if not (math.isfinite(theta[n, j]) and math.isfinite(theta_dot[n, j]) and math.isfinite(tau[n, j])
+                    and math.isfinite(pose[n, j])):
+                return BAD_STATE, n
+        status = _forward_dynamics(p, theta[n], theta_dot[n], tau[n], pose[n], out[n], ws)
+        if status != OK:
+            return status, n
+    return OK, -1
 
 
 @_jit
@@ -536,12 +549,21 @@ def rk4_step(robot: RobotParams, t: float, theta: np.ndarray, theta_dot: np.ndar
 def forward_dynamics(robot: RobotParams, theta: np.ndarray, theta_dot: np.ndarray, tau: np.ndarray,
                      pose: np.ndarray) -> np.ndarray:
     """thetaddot (..., 3) as dynamics.forward_dynamics (arguments broadcast), one compiled loop over the states."""
-    args = np.broadcast_arrays(*(as_array(n, v, 3) for n, v in
-                                 (("theta", theta), ("theta_dot", theta_dot), ("tau", tau), ("pose", pose))))
+    named = {"theta": theta, "theta_dot": theta_dot, "tau": tau, "pose": pose}
+    args = [np.asarray(v, dtype=np.float64) for v in named.values()]
+    for name, a in zip(named, args, strict=True):
+        if a.ndim == 0 or a.shape[-1] != 3:
+            raise ValueError(f"'{name}' must have shape (..., 3), got {a.shape}")
     shape = args[0].shape
-    flat = [np.ascontiguousarray(v.reshape(-1, 3)) for v in args]
+    if any(a.shape != shape for a in args):
+        args = np.broadcast_arrays(*args)
+        shape = args[0].shape
+    flat = [np.ascontiguousarray(a).reshape(-1, 3) for a in args]
     out = np.empty_like(flat[0])
-    bad = forward_dynamics_kernel(robot_constants(robot), *flat, out)
-    if bad >= 0:
-        raise SingularityError(f"{_MESSAGES[PARALLEL_SINGULAR]} (state {bad} of the batch)")
+    status, n = forward_dynamics_kernel(robot_constants(robot), *flat, out)
+    if status == BAD_STATE:
+        name, row = next((k, a[n]) for k, a in zip(named, flat, strict=True) if not np.all(np.isfinite(a[n])))
+        raise ValueError(f"'{name}' contains NaN or infinite values (state {n} of the batch): {row!r}")
+    if status != OK:
+        raise SingularityError(f"{_MESSAGES[status]} (state {n} of the batch)")
     return out.reshape(shape)

@@ -183,6 +183,10 @@ def test_fast_forward_dynamics_refuses_bad_input() -> None:
         fast.forward_dynamics(_BASE, np.zeros(3), np.zeros(3), np.zeros(2), np.zeros(3))
     with pytest.raises(ValueError, match="'pose' contains NaN"):
         fast.forward_dynamics(_BASE, np.zeros(3), np.zeros(3), np.zeros(3), np.full(3, np.nan))
+    theta, theta_dot, tau, pose = random_states(_BASE, 3, seed=8)
+    tau[2, 1] = np.inf
+    with pytest.raises(ValueError, match=r"'tau' contains NaN or infinite values \(state 2 of the batch\)"):
+        fast.forward_dynamics(_BASE, theta, theta_dot, tau, pose)
 
 
 def test_robot_constants_are_packed_once_per_robot() -> None:

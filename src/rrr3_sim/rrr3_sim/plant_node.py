@@ -68,7 +68,8 @@ class PlantNode(RunnableNode):
         self.pub_dist = self.create_publisher(JointState, "disturbance", q)
         self.pub_diag = self.create_publisher(DiagnosticArray, "/diagnostics", q)
         self.pub_clock = self.create_publisher(ClockMsg, "/clock", clock_qos()) if self.lockstep else None
-        self.create_subscription(JointState, "joint_commands", self.on_command, q)
+        # realtime: only the newest command matters (a backlog would add latency); lockstep: every one.
+        self.create_subscription(JointState, "joint_commands", self.on_command, q if self.lockstep else data_qos(1))
         self.published = {"joint_states": 0, "joint_accelerations": 0, "platform_pose": 0, "disturbance": 0,
                           "/clock": 0, "/diagnostics": 0}
         self.rejected = 0
@@ -83,7 +84,7 @@ class PlantNode(RunnableNode):
             self.create_timer(0.02, self.lockstep_watchdog, clock=self.wall)
         else:
             self.create_timer(self.plant.config.control_period, self.realtime_tick, clock=self.wall)
-        self.create_timer(1.0, self.periodic_diagnostics, clock=self.wall)
+        self.create_timer(1.0, self.publish_diagnostics, clock=self.wall)
         self.get_logger().info(
             f"plant {p['timing_mode']}: period {self.plant.config.control_period} s, physics "
             f"{self.plant.config.physics_dt} s, disturbance {self.setup.disturbance.describe()}"
@@ -174,6 +175,7 @@ class PlantNode(RunnableNode):
         if self.readers_seen and now - self.readers_seen >= self.start_delay:
             self.set_state("RUNNING")
             self.last_command_wall = now
+            self.get_logger().info("loop wired: first sample published")
             self.publish_sample()
 
     def realtime_tick(self) -> None:
@@ -223,11 +225,9 @@ class PlantNode(RunnableNode):
         self.status_message = message
         self.publish_diagnostics()
 
-    def periodic_diagnostics(self) -> None:
-        if self.state != "WAITING":  # readers (the recorder) are matched once the loop runs
-            self.publish_diagnostics()
-
     def publish_diagnostics(self) -> None:
+        if self.pub_diag.get_subscription_count() == 0:
+            return  # nobody listens yet (a recorder still discovering us): nothing is published, or lost
         level = {"SINGULAR": DiagnosticStatus.ERROR, "SAFE_STOP": DiagnosticStatus.WARN}.get(
             self.state, DiagnosticStatus.OK)
         st = DiagnosticStatus(level=level, name="plant_node: plant", hardware_id="rrr3_sim",
