@@ -8,7 +8,11 @@ missed deadlines).
 
 lockstep: one command per sensor sample, computed when the JointState, the acceleration and the
 setpoint with that sample's stamp have all arrived (driven by messages, never by a sim-time timer).
-realtime: a wall-clock timer at `control_period` uses the latest of each.
+realtime: a wall-clock timer at `control_period` computes from the newest complete sensor sample and the
+newest setpoint (newest-only subscriptions, so no backlog adds latency); a tick with no new sample since
+the last command sends nothing (the plant holds the last command) and is counted as skipped. The
+controller's and the plant's 1 kHz timers are not synchronised, as on hardware without a shared bus
+clock, so they beat: some samples are never answered (the skipped ticks count them).
 If sensor data are older than `stale_timeout` (wall time) the node stops commanding and says so.
 """
 
@@ -109,7 +113,7 @@ class ControllerNode(RunnableNode):
         stamp = from_stamp(msg.header.stamp)
         self.js[stamp] = (q, qd, tau, time.monotonic())
         self.sensor_arrived()
-        self.try_lockstep(stamp)
+        self.try_compute(stamp)
 
     def on_acceleration(self, msg: JointTrajectory) -> None:
         try:
@@ -121,7 +125,7 @@ class ControllerNode(RunnableNode):
             return
         stamp = from_stamp(msg.header.stamp)
         self.acc[stamp] = qdd
-        self.try_lockstep(stamp)
+        self.try_compute(stamp)
 
     def on_setpoint(self, msg: JointTrajectory) -> None:
         try:
@@ -136,7 +140,7 @@ class ControllerNode(RunnableNode):
             return
         stamp = from_stamp(msg.header.stamp)
         self.sp[stamp] = sp
-        self.try_lockstep(stamp)
+        self.try_compute(stamp)
 
     def sensor_arrived(self) -> None:
         self.last_sensor_wall = time.monotonic()
@@ -145,47 +149,51 @@ class ControllerNode(RunnableNode):
             self.get_logger().info("sensor data fresh again: commanding")
 
     # --- control --------------------------------------------------------------------------
-    def try_lockstep(self, stamp: int) -> None:
-        if not self.lockstep or stamp <= self.last_done:
+    def try_compute(self, stamp: int) -> None:
+        """Lockstep: answer sample `stamp` once its JointState, acceleration and setpoint have arrived."""
+        if not self.lockstep:
             return
-        if stamp in self.js and stamp in self.acc and stamp in self.sp:
-            self.compute(stamp, self.sp[stamp], stamp)
-            self.last_done = stamp
-            for buf in (self.js, self.acc, self.sp):
-                for k in [k for k in buf if k <= stamp]:
-                    del buf[k]
+        if stamp > self.last_done and stamp in self.js and stamp in self.acc:
+            sp = self.sp.get(stamp)
+            if sp is not None:
+                self.compute(stamp, sp)
+                self.last_done = stamp
+                for buf in (self.js, self.acc):
+                    for k in [k for k in buf if k <= stamp]:
+                        del buf[k]
+                for k in [k for k in self.sp if k <= stamp]:
+                    del self.sp[k]
         for buf in (self.js, self.acc, self.sp):
             while len(buf) > _KEEP:
                 del buf[min(buf)]
 
     def realtime_tick(self) -> None:
         self.stats.tick(time.monotonic())
-        if self.stale or not self.js or not self.acc or not self.sp:
+        complete = [k for k in self.js if k in self.acc and k > self.last_done]
+        if self.stale or not complete or not self.sp:
+            self.stats.skip()
             return
-        stamp = max(self.js)
-        if stamp <= self.last_done:
-            self.stats.skip()  # no new sample since the last command
-            return
-        acc_stamp, sp_stamp = max(self.acc), max(self.sp)
-        self.acc = {acc_stamp: self.acc[acc_stamp]}
-        self.sp = {sp_stamp: self.sp[sp_stamp]}
-        self.js = {stamp: self.js[stamp]}
-        self.compute(stamp, self.sp[sp_stamp], acc_stamp)
+        stamp = max(complete)
+        self.compute(stamp, self.sp[max(self.sp)])
         self.last_done = stamp
+        self.js = {k: v for k, v in self.js.items() if k > stamp}
+        self.acc = {k: v for k, v in self.acc.items() if k > stamp}
+        self.sp = {max(self.sp): self.sp[max(self.sp)]}
 
-    def compute(self, stamp: int, sp: JointSetpoint, acc_stamp: int) -> None:
+    def compute(self, stamp: int, sp: JointSetpoint) -> None:
         t0 = time.perf_counter()
         q, qd, tau, received = self.js[stamp]
-        out = self.ctrl.step(sp, JointMeasurement(q, qd, tau, self.acc[acc_stamp]))
+        out = self.ctrl.step(sp, JointMeasurement(q, qd, tau, self.acc[stamp]))
         self.pub_cmd.publish(joint_state(stamp, self.names, effort=out.tau_cmd))
-        self.pub_afc.publish(joint_state(stamp, self.names, effort=out.q_star))
         self.published["joint_commands"] += 1
-        self.published["afc_estimate"] += 1
+        if self.pub_afc.get_subscription_count():  # analysis only: sent when someone listens
+            self.pub_afc.publish(joint_state(stamp, self.names, effort=out.q_star))
+            self.published["afc_estimate"] += 1
         done = time.monotonic()
         now_ns = self.get_clock().now().nanoseconds
         latency = done - received if self.lockstep else (now_ns - stamp) * 1e-9
         if self.lockstep:
-            self.stats.tick(done)
+            self.stats.tick(done)  # realtime: the timer ticks are the loop's iterations
         self.stats.record(time.perf_counter() - t0, latency)
 
     # --- supervision ----------------------------------------------------------------------

@@ -20,19 +20,19 @@ class LoopStats:
         self._mark = 0
 
     def tick(self, t_wall: float) -> None:
-        """A loop iteration began (realtime: every timer tick; lockstep: every command)."""
+        """A loop iteration at `t_wall` (realtime: each timer tick; lockstep: each command)."""
         if self.last_tick is not None:
             self.periods.append(t_wall - self.last_tick)
         self.last_tick = t_wall
+
+    def skip(self) -> None:
+        """A realtime tick with no new sensor sample: counted; no command (the plant holds the last one)."""
+        self.skipped += 1
 
     def record(self, compute_s: float, latency_s: float) -> None:
         """A command was computed in `compute_s`, `latency_s` after its sensor sample."""
         self.compute.append(compute_s)
         self.latency.append(latency_s)
-
-    def skip(self) -> None:
-        """A realtime tick with no new sensor sample: counted; no command (the plant holds the last one)."""
-        self.skipped += 1
 
     @staticmethod
     def _summary(periods: list[float], compute: list[float], latency: list[float], period: float) -> dict:

@@ -47,7 +47,7 @@ _N_CONSTANTS = 65
 OK = 0
 FK_SINGULAR = 1  # Newton met an exactly singular parallel Jacobian
 FK_DIVERGED = 2  # Newton did not converge from the previous pose
-PARALLEL_SINGULAR = 3  # the parallel Jacobian A is exactly singular in the velocity map / dynamics
+PARALLEL_SINGULAR = 3  # A singular to round-off (measure < _PARALLEL_TOL) in the velocity map / dynamics
 NON_FINITE = 4  # the RK4 update produced NaN or inf
 BAD_TORQUE = 5  # a stage torque is NaN or inf
 PARALLEL_MARGIN = 6  # the step ends closer to a parallel singularity than the margin
@@ -55,6 +55,7 @@ SERIAL_MARGIN = 7  # ... or to a serial one
 BAD_STATE = 8  # theta, theta_dot or pose holds NaN or inf
 
 _FK_TOL, _FK_ITERS = 1e-14, 30  # kinematics.forward_kinematics defaults
+_PARALLEL_TOL = 1e-12  # jacobians._PARALLEL_TOL: below this parallel measure A counts as singular
 # Columns whose cosine is below the tolerance count as orthogonal; singular values are then exact to
 # O(tol^2) relative where they are well separated (only there does the ratio approach the margin).
 _JACOBI_TOL, _JACOBI_SWEEPS = 1e-10, 30
@@ -229,6 +230,36 @@ def _parallel_jacobian(d: np.ndarray, b: np.ndarray, am: np.ndarray) -> None:
         am[i, 2] = b[i, 0] * d[i, 1] - b[i, 1] * d[i, 0]
 
 
+@_jit_inline
+def _scaled_parallel_jacobian(p: np.ndarray, d: np.ndarray, b: np.ndarray, m: np.ndarray) -> None:
+    """A with rows scaled to unit distal links and the rotation column / l3 (jacobians.parallel_measure)."""
+    for i in range(3):
+        m[i, 0], m[i, 1] = d[i, 0] / p[_L2], d[i, 1] / p[_L2]
+        m[i, 2] = (b[i, 0] * d[i, 1] - b[i, 1] * d[i, 0]) / p[_L2] * (1.0 / p[_L3])
+
+
+@_jit
+def _factor_parallel_jacobian(p: np.ndarray, d: np.ndarray, b: np.ndarray, lu: np.ndarray, piv: np.ndarray,
+                              scratch: np.ndarray) -> bool:
+    """LU of A into lu, piv; False where jacobians.check_parallel refuses A (parallel measure < _PARALLEL_TOL).
+
+    The measure is bounded below by |det A_s| / |A_s|_F^3 (sigma_1 sigma_2 sigma_3 = |det|, sigma_max <= |A_s|_F,
+    A_s the scaled A), nearly free from the LU; only when that bound is below the tolerance is the measure itself
+    computed (in `scratch`).
+    """
+    _scaled_parallel_jacobian(p, d, b, scratch)
+    fro2 = 0.0
+    for i in range(3):
+        fro2 += scratch[i, 0] ** 2 + scratch[i, 1] ** 2 + scratch[i, 2] ** 2
+    _parallel_jacobian(d, b, lu)
+    if not _lu3(lu, piv):
+        return False
+    det_scaled = abs(lu[0, 0] * lu[1, 1] * lu[2, 2]) / (p[_L2] ** 3 * p[_L3])
+    if det_scaled >= _PARALLEL_TOL * fro2 * math.sqrt(fro2):
+        return True
+    return _singular_value_ratio(scratch) >= _PARALLEL_TOL
+
+
 @_jit
 def _forward_kinematics(p: np.ndarray, theta: np.ndarray, guess: np.ndarray, pose: np.ndarray, ws: Work) -> int:
     """Branch-tracking FK into `pose`: Newton on 1/2 (|d_i|^2 - l2^2) = 0 from `guess` (kinematics._newton_pose)."""
@@ -259,10 +290,9 @@ def _forward_kinematics(p: np.ndarray, theta: np.ndarray, guess: np.ndarray, pos
 def _task_velocity(p: np.ndarray, theta: np.ndarray, theta_dot: np.ndarray, pose: np.ndarray,
                    xd: np.ndarray, ws: Work) -> int:
     """xdot = A^-1 B thetadot (jacobians.task_velocity) into `xd`."""
-    a, d, b, am, piv = ws[0], ws[1], ws[2], ws[3], ws[4]
+    a, d, b, am, piv, scratch = ws[0], ws[1], ws[2], ws[3], ws[4], ws[9]
     _legs(p, theta, pose, a, d, b)
-    _parallel_jacobian(d, b, am)
-    if not _lu3(am, piv):
+    if not _factor_parallel_jacobian(p, d, b, am, piv, scratch):
         return PARALLEL_SINGULAR
     for i in range(3):
         xd[i] = (a[i, 0] * d[i, 1] - a[i, 1] * d[i, 0]) * theta_dot[i]
@@ -305,8 +335,7 @@ def _forward_dynamics(p: np.ndarray, theta: np.ndarray, theta_dot: np.ndarray, t
     """thetaddot = M^-1 (tau + tau_f - C thetadot - G) (eq. 22-23) into `out`; dynamics._rates/_assemble in loops."""
     a, d, b, lu, piv, jm, rel, beta, vrows, m, rows, xd, dd, q, rhs = ws
     _legs(p, theta, pose, a, d, b)
-    _parallel_jacobian(d, b, lu)
-    if not _lu3(lu, piv):
+    if not _factor_parallel_jacobian(p, d, b, lu, piv, m):  # m is scratch until M is summed
         return PARALLEL_SINGULAR
     # J = A^-1 B (xdot = J thetadot), column j solves A x = bd_j e_j.
     for j in range(3):
@@ -459,12 +488,9 @@ def rk4_step_kernel(p: np.ndarray, theta: np.ndarray, theta_dot: np.ndarray, pos
     # jacobians.singularity_measures: A scaled to unit distal rows and rotation column / l3; min |B_ii| / (l1 l2).
     a, d, b, am = ws[0], ws[1], ws[2], ws[3]
     _legs(p, th_n, pose_n, a, d, b)
-    _parallel_jacobian(d, b, am)
+    _scaled_parallel_jacobian(p, d, b, am)
     serial = math.inf
     for i in range(3):
-        am[i, 0] /= p[_L2]
-        am[i, 1] /= p[_L2]
-        am[i, 2] = am[i, 2] / p[_L2] * (1.0 / p[_L3])
         serial = min(serial, abs(a[i, 0] * d[i, 1] - a[i, 1] * d[i, 0]) / (p[_L1] * p[_L2]))
     parallel = _singular_value_ratio(am)
     if parallel < margin:
@@ -483,7 +509,7 @@ _FK_DIVERGED_MSG = (
 _MESSAGES = {
     FK_SINGULAR: "forward kinematics met a singular parallel Jacobian",
     FK_DIVERGED: _FK_DIVERGED_MSG,
-    PARALLEL_SINGULAR: "parallel singularity: the parallel Jacobian A is singular",
+    PARALLEL_SINGULAR: "parallel singularity: the parallel Jacobian A is singular at this configuration",
 }
 
 TorqueInput = np.ndarray | Callable[[float], np.ndarray]

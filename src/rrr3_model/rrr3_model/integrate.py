@@ -90,7 +90,8 @@ def rk4_step(robot: RobotParams, s: State, tau: TorqueInput, dt: float,
              margin: float = DEFAULT_MARGIN, backend: str | None = None) -> State:
     """One classical RK4 step of thetaddot = f(theta, thetadot, tau(t)); tau constant or a function of t.
 
-    A function tau is evaluated at t, t + dt/2 and t + dt. `backend`: see the module docstring.
+    A function tau is evaluated at t, t + dt/2 and t + dt. `backend` is 'numba', 'numpy' or 'auto'; None
+    takes RRR3_BACKEND as read at the first such call (module docstring).
     """
     if not (math.isfinite(dt) and dt > 0.0):
         raise ValueError(f"'dt' must be a finite time step > 0 s, got {dt!r}")

@@ -125,8 +125,8 @@ def test_forward_kinematics_failure_raises_in_both_backends() -> None:
             rk4_step(_BASE, s, np.zeros(3), DT, backend=backend)
 
 
-def exactly_singular_state() -> tuple[RobotParams, np.ndarray, np.ndarray]:
-    """(robot, theta, pose) with B_1 = A_1 bit for bit: row 1 of A is zero, so A is exactly singular."""
+def singular_state(ulps: int) -> tuple[RobotParams, np.ndarray, np.ndarray]:
+    """(robot, theta, pose) with B_1 - A_1 = (ulps ulp, 0): row 1 of A is zero (ulps = 0) or nearly so."""
     robot = replace(_BASE, platform_joint_angles=np.array([0.0, 2.0 * np.pi / 3.0, -2.0 * np.pi / 3.0]))
     x = 0.7
     for _ in range(8):  # B_1 = (x - l3, 0) on A_1 = (l1, 0) at theta_1 = 0, phi = 0, a few ulps from 0.7
@@ -134,11 +134,15 @@ def exactly_singular_state() -> tuple[RobotParams, np.ndarray, np.ndarray]:
             break
         x = np.nextafter(x, 1.0)
     assert x - robot.l3 == robot.l1
+    for _ in range(ulps):
+        x = np.nextafter(x, 1.0)
     return robot, np.array([0.0, 2.5, -1.0]), np.array([x, 0.0, 0.0])
 
 
-def test_exact_parallel_singularity_raises_singularity_error() -> None:
-    robot, theta, pose = exactly_singular_state()
+@pytest.mark.parametrize("ulps", [0, 1])
+def test_parallel_singularity_to_round_off_raises_singularity_error(ulps: int) -> None:
+    """Exactly singular A (an exact zero pivot) and A one ulp from it (measure ~1e-16, refused by the reference)."""
+    robot, theta, pose = singular_state(ulps)
     for forward_dynamics in (dynamics.forward_dynamics, fast.forward_dynamics):
         with pytest.raises(SingularityError, match="parallel Jacobian A is singular"):
             forward_dynamics(robot, theta, np.ones(3), np.zeros(3), pose)

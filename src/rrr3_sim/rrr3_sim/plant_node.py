@@ -215,10 +215,16 @@ class PlantNode(RunnableNode):
             self.published["/clock"] += 1
         self.pub_js.publish(joint_state(ns, self.names, s.position, s.velocity, s.effort))
         self.pub_acc.publish(joint_point(ns, self.names, accelerations=s.acceleration))
-        self.pub_pose.publish(pose_stamped(ns, s.pose))
-        self.pub_dist.publish(joint_state(ns, self.names, effort=s.disturbance))
-        for k in ("joint_states", "joint_accelerations", "platform_pose", "disturbance"):
-            self.published[k] += 1
+        self.published["joint_states"] += 1
+        self.published["joint_accelerations"] += 1
+        # Analysis-only topics go out only when someone (a recorder, a viewer) listens: two fewer
+        # messages per period for an unrecorded realtime loop.
+        if self.pub_pose.get_subscription_count():
+            self.pub_pose.publish(pose_stamped(ns, s.pose))
+            self.published["platform_pose"] += 1
+        if self.pub_dist.get_subscription_count():
+            self.pub_dist.publish(joint_state(ns, self.names, effort=s.disturbance))
+            self.published["disturbance"] += 1
 
     def set_state(self, state: str, message: str = "") -> None:
         self.state = state
