@@ -95,7 +95,7 @@ def test_parameters_map_onto_the_core():
     assert setup.robot.gravity[1] == -9.81
     assert setup.config.payload_changes[0].mass == 0.5
     assert disturbance_config(setup.params)["type"] == "sum"
-    with pytest.raises(ParamError, match="plant_node.disturbance.constant"):
+    with pytest.raises(ParamError, match=r"plant_node\.disturbance\.constant"):
         plant_setup({"disturbance.constant": [5.0, 5.0]})
-    with pytest.raises(ParamError, match="unknown parameter 'plant_node.gravit'"):
+    with pytest.raises(ParamError, match=r"unknown parameter 'plant_node\.gravit'"):
         plant_setup({"gravit": [0.0, 0.0]})
