@@ -111,12 +111,7 @@ class Plant:
         """Read the sensors at the current time (call once per control period, before `step`)."""
         s = self.state
         d = np.asarray(self.disturbance(s.t), dtype=float)
-        if resolve_backend() == "numba":
-            from rrr3_model import fast  # the integrator's compiled dynamics: 200 us of numpy overhead saved
-
-            qdd = fast.forward_dynamics(self.robot, s.theta, s.theta_dot, self.applied + d, s.pose)
-        else:
-            qdd = forward_dynamics(self.robot, s.theta, s.theta_dot, self.applied + d, s.pose)
+        qdd = self._acceleration(self.applied + d)
         true = {"position": s.theta, "velocity": s.theta_dot, "effort": self.applied, "acceleration": qdd}
         meas = self.sensors.sample(true)
         return PlantSample(
@@ -153,9 +148,20 @@ class Plant:
         self.robot = self._robot_at(self.state.t)
         return self.state
 
+    def _acceleration(self, tau: np.ndarray) -> np.ndarray:
+        """thetaddot under the total torque `tau`, by the integrator's backend."""
+        s = self.state
+        if resolve_backend() == "numba":
+            from rrr3_model import fast  # the integrator's compiled dynamics: 200 us of numpy overhead saved
+
+            return fast.forward_dynamics(self.robot, s.theta, s.theta_dot, tau, s.pose)
+        return forward_dynamics(self.robot, s.theta, s.theta_dot, tau, s.pose)
+
     def warm_up(self) -> None:
-        """One throw-away step of the integrator (JIT compilation happens here, not in the loop)."""
+        """Throw-away calls of the integrator and the accelerometer's dynamics, so that JIT compilation
+        (or loading its cache) happens here and not inside the first control period. State is untouched."""
         rk4_step(self.robot, self.state, np.zeros(3), self.config.physics_dt, self.config.singularity_margin)
+        self._acceleration(np.zeros(3))
 
     def safe_stop(self) -> None:
         """The documented safe state: actuator torque zero (the plant keeps integrating passively)."""
