@@ -267,3 +267,21 @@ def test_clean_shutdown_on_one_signal(loop, probe, sig: signal.Signals, busy: bo
         took[name] = time.monotonic() - sent
         assert code == 0, proc.log_tail()
     print(f"{sig.name} {'running' if busy else 'idle'}: exit after {took}")
+
+
+def test_unreachable_or_near_singular_path_is_refused_at_start_up(nodes, tmp_path: Path) -> None:
+    """trajectory_node checks the whole path at start-up: an unreachable triangle and one whose top
+    vertex comes too close to a singularity make it exit 2 with one line saying which check failed."""
+    cases = [
+        ({"path": "triangle", "vertices": [0.375, 0.2165, 0.625, 0.2165, 0.5, 1.2]}, "UnreachablePathError"),
+        ({"path": "triangle", "margin": 0.6}, "SingularPathError"),  # the default triangle reaches 0.568
+    ]
+    procs = []
+    for i, (params, _) in enumerate(cases):
+        path = tmp_path / f"path{i}.yaml"
+        path.write_text(yaml.safe_dump({"trajectory_node": {"ros__parameters": params}}))
+        procs.append(nodes.start("trajectory_node", [path], tag=f"_path{i}", ready=False))
+    for proc, (_, error) in zip(procs, cases, strict=True):
+        assert proc.wait(30.0) == 2, proc.log_tail()
+        lines = [ln for ln in proc.log_text().splitlines() if ln.strip()]
+        assert len(lines) == 1 and lines[0].startswith(f"trajectory_node: error: {error}: "), lines
