@@ -8,6 +8,7 @@ import sys
 import time
 from collections.abc import Sequence
 from concurrent.futures import ProcessPoolExecutor, as_completed
+from dataclasses import replace
 from pathlib import Path
 
 from rrr3_bringup.matrix import paper_matrix, parse_scenario_name
@@ -71,8 +72,9 @@ def _ros(args: argparse.Namespace) -> int:
         scenarios += paper_matrix(True)
     out = Path(args.out)
     runs: list[RunData] = []
-    lines = ["| scenario | status | samples | max abs diff q (rad) | max abs diff tau (Nm) | wall (s) |",
-             "|---|---|---|---|---|---|"]
+    lines = ["| scenario | status | samples | max abs diff q (rad) | max abs diff tau (Nm) | lost messages "
+             "| wall (s) |",
+             "|---|---|---|---|---|---|---|"]
     t0 = time.perf_counter()
     for i, sc in enumerate(scenarios):
         _progress(i, len(scenarios), sc.name)
@@ -81,14 +83,16 @@ def _ros(args: argparse.Namespace) -> int:
         except ExperimentError as exc:
             print(f"\nrrr3: run failed: {exc}", file=sys.stderr)
             return 1
-        run = load_run(res.mcap, sc.name)
+        setup = load_scenario(sc)
+        run = load_run(res.mcap, sc.name).head(setup.n_samples)  # the path's samples, as offline
         if res.status == "singular":
-            run = RunData(**{**run.arrays(), "name": sc.name, "status": "singular", "message": res.message})
+            run = replace(run, status="singular", message=res.message)
         runs.append(run)
-        off = run_offline(load_scenario(sc), n_samples=len(run))
-        d = compare(run, off)
+        d = compare(run, run_offline(setup, n_samples=len(run)))
+        lost = res.lost()
+        lost_text = ", ".join(f"{t} {n}" for t, n in lost.items()) or "0"
         lines.append(f"| {sc.name} | {res.status} | {len(run)} | {d['max_abs_diff_q']:.3g} | "
-                     f"{d['max_abs_diff_tau_cmd']:.3g} | {res.wall_s:.1f} |")
+                     f"{d['max_abs_diff_tau_cmd']:.3g} | {lost_text} | {res.wall_s:.1f} |")
     _progress(len(scenarios), len(scenarios), "done")
     elapsed = time.perf_counter() - t0
     metrics = write_report([r for r in runs if "gravity" not in r.name], out, f"rrr3 through ROS ({args.mode})")

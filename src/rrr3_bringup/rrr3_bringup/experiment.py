@@ -52,6 +52,15 @@ class RunResult:
     def mcap(self) -> Path:
         return Path(self.folder) / "run.mcap"
 
+    def lost(self) -> dict[str, int]:
+        """Messages published but not in the recording, per topic (empty: nothing lost)."""
+        published: dict[str, int] = {}
+        for counts in self.published.values():
+            for topic, n in counts.items():
+                key = topic if topic.startswith("/") else f"/{topic}"
+                published[key] = published.get(key, 0) + n
+        return {t: n - self.recorded.get(t, 0) for t, n in published.items() if n != self.recorded.get(t, 0)}
+
 
 def used_parameters(scenario: Scenario, overrides: dict[str, dict[str, Any]]) -> dict[str, dict[str, Any]]:
     """Every node's full validated parameter set for this run (files layered, then the runner's overrides)."""

@@ -33,7 +33,7 @@ from typing import Any
 from rcl_interfaces.msg import ParameterDescriptor
 from rclpy.clock import Clock, ClockType
 from rclpy.parameter import Parameter
-from rclpy.qos import QoSProfile
+from rclpy.qos import HistoryPolicy, QoSProfile, ReliabilityPolicy
 from rclpy.subscription import Subscription
 from rclpy.topic_or_service_is_hidden import topic_or_service_is_hidden
 from rrr3_ros.node_main import RunnableNode, run_node
@@ -171,6 +171,11 @@ class RecorderNode(RunnableNode):
             self._skip(name, str(exc))
             return
         qos = adapt_request_to_offers([i.qos_profile for i in infos], self._depth)
+        if qos.reliability == ReliabilityPolicy.RELIABLE:
+            # Keep all: DDS acknowledges a sample once it is in this reader's history, so a keep-last
+            # history would drop the oldest when the recorder falls behind a fast lockstep loop; with
+            # keep-all the backlog waits here (memory) and is written, to the last message.
+            qos.history = HistoryPolicy.KEEP_ALL
         self._subs[name] = self.create_subscription(
             msg_type, name, lambda data, info, topic=name: self._on_message(topic, data, info),
             qos, raw=True,
@@ -200,7 +205,12 @@ class RecorderNode(RunnableNode):
 
     def _drain(self) -> int:
         """Record what is still queued in all subscriptions; number of messages taken."""
-        return sum(self._take_queued(topic, self._depth) for topic in list(self._subs))
+        total = 0
+        for topic in list(self._subs):
+            while (n := self._take_queued(topic, TAKE_BATCH)) == TAKE_BATCH:
+                total += n
+            total += n
+        return total
 
     def on_shutdown(self) -> None:
         if self._writer.closed:

@@ -6,7 +6,7 @@ computed from them (applied over [t_k, t_k+1)), the true disturbance and the AFC
 
 from __future__ import annotations
 
-from dataclasses import dataclass, field, fields
+from dataclasses import dataclass, field, fields, replace
 
 import numpy as np
 
@@ -37,6 +37,10 @@ class RunData:
 
     def __len__(self) -> int:
         return int(self.t.shape[0])
+
+    def head(self, n: int) -> RunData:
+        """The first `n` samples (a ROS run goes on for a few periods after the path ends)."""
+        return replace(self, **{k: v[:n] for k, v in self.arrays().items()})
 
     def arrays(self) -> dict[str, np.ndarray]:
         return {f.name: getattr(self, f.name) for f in fields(self) if f.name in RUN_FIELDS}
