@@ -233,7 +233,10 @@ class Loop:
         joint_states readers (default: the controller and the probe) before its first sample."""
         files = sc.param_files
         sim = {"use_sim_time": True}
-        plant = {"duration": duration, "min_subscribers": min_subscribers, **(plant_parameters or {})}
+        # start_delay: the plant seeing a reader does not mean that reader has matched the plant's
+        # writers yet; a second of settling lets every endpoint pair match (the runner does the same).
+        plant = {"duration": duration, "min_subscribers": min_subscribers, "start_delay": 1.0,
+                 **(plant_parameters or {})}
         # Started together (start-up is mostly imports); the plant waits for its readers anyway.
         procs = {name: self.nodes.start(name, files, params, tag=tag, ready=False)
                  for name, params in (("controller_node", sim), ("trajectory_node", sim), ("plant_node", plant))}
