@@ -103,8 +103,10 @@ def run_scenario(scenario: Scenario, out_root: Path, mode: str = "lockstep", dur
     overrides: dict[str, dict[str, Any]] = {
         "plant_node": {"timing_mode": mode, "min_subscribers": 2, "start_delay": 1.0, "duration": duration,
                        "stats_file": str(stats["plant_node"]), **watch},
-        "controller_node": {"timing_mode": mode, "stats_file": str(stats["controller_node"]), **stale},
-        "trajectory_node": {"timing_mode": mode, "stats_file": str(stats["trajectory_node"])},
+        # Every writer waits for the recorder too (2 readers), so that no first message goes unrecorded.
+        "controller_node": {"timing_mode": mode, "stats_file": str(stats["controller_node"]), "min_subscribers": 2,
+                            **stale},
+        "trajectory_node": {"timing_mode": mode, "stats_file": str(stats["trajectory_node"]), "min_subscribers": 2},
     }
     params = used_parameters(scenario, overrides)
     (folder / "params.yaml").write_text(dump_param_file(params))

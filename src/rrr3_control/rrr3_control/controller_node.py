@@ -52,6 +52,7 @@ class ControllerNode(RunnableNode):
         self.period = float(self.params["control_period"])  # type: ignore[arg-type]
         self.stale_timeout = float(self.params["stale_timeout"])  # type: ignore[arg-type]
         self.stats_file = str(self.params["stats_file"])
+        self.min_subscribers = int(self.params["min_subscribers"])  # type: ignore[arg-type]
         q = data_qos()
         # realtime: only the newest sample matters (a backlog would add latency); lockstep: every one.
         qs = q if self.lockstep else data_qos(1)
@@ -151,8 +152,8 @@ class ControllerNode(RunnableNode):
     # --- control --------------------------------------------------------------------------
     def try_compute(self, stamp: int) -> None:
         """Lockstep: answer sample `stamp` once its JointState, acceleration and setpoint have arrived."""
-        if not self.lockstep:
-            return
+        if not self.lockstep or self.pub_cmd.get_subscription_count() < self.min_subscribers:
+            return  # not wired yet: the plant resends its first sample until it is answered
         if stamp > self.last_done and stamp in self.js and stamp in self.acc:
             sp = self.sp.get(stamp)
             if sp is not None:

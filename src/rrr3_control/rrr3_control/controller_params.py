@@ -33,6 +33,8 @@ CONTROLLER_PARAMS: tuple[ParamSpec, ...] = (
               length=3, min=1e-6, max=100.0, read_only=False),
     ParamSpec("afc_filter_tau", 0.0, "first-order filter on the AFC estimate Q*, s (0 = off)", min=0.0, max=10.0),
     ParamSpec("torque_limit", 100.0, "saturation of the total command per joint, N m", min=1e-6),
+    ParamSpec("min_subscribers", 1, "lockstep: answer no sample before joint_commands has this many readers "
+              "(the plant, and a recorder that must not miss the first commands)", min=0),
     ParamSpec("stats_file", "", "write a JSON summary (loop timing, messages published) here at exit"),
     ParamSpec("stale_timeout", 0.05, "sensor data older than this (s) stop the commands", min=1e-4),
 )

@@ -38,6 +38,7 @@ class TrajectoryNode(RunnableNode):
         self.traj = trajectory_from_config(path_config(p), load_robot(str(p["robot_file"]) or None))
         self.names = list(p["joint_names"])  # type: ignore[arg-type]
         self.stats_file = str(p["stats_file"])
+        self.min_subscribers = int(p["min_subscribers"])  # type: ignore[arg-type]
         q = data_qos()
         self.pub_sp = self.create_publisher(JointTrajectory, "joint_setpoint", q)
         self.pub_pose = self.create_publisher(PoseStamped, "desired_pose", q)
@@ -64,6 +65,8 @@ class TrajectoryNode(RunnableNode):
         sample, so the controller never waits for this node (the current one only if it was not sent:
         the first tick, or a resent sample nobody answered)."""
         ns = from_stamp(msg.clock)
+        if self.pub_sp.get_subscription_count() < self.min_subscribers:
+            return  # not wired yet: the plant resends its first sample until it is answered
         if ns != self.ahead_ns or ns == self.last_clock_ns:
             self.publish(ns, ns_to_seconds(ns))
         self.last_clock_ns = ns

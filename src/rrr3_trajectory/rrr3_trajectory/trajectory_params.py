@@ -18,6 +18,8 @@ NODE_PARAMS: tuple[ParamSpec, ...] = (
     ParamSpec("publish_period", 0.001, "setpoint period, s: the realtime timer's period; in lockstep the "
               "look-ahead (must equal the plant's control_period)", min=1e-5, max=1.0),
     ParamSpec("stats_file", "", "write a JSON summary (messages published) here at exit"),
+    ParamSpec("min_subscribers", 1, "lockstep: publish no setpoint before joint_setpoint has this many readers "
+              "(the controller, and a recorder that must not miss the first ones)", min=0),
     ParamSpec("robot_file", "", "robot YAML file; empty = the paper's robot"),
 )
 PATH_PARAMS: tuple[ParamSpec, ...] = tuple(
