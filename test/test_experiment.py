@@ -25,7 +25,10 @@ from rrr3_bringup.matrix import scenario
 from rrr3_bringup.mcap_bag import MissingTopicError, RecordingError, open_recording
 from rrr3_bringup.offline import load_scenario, run_offline
 
-DURATION = 0.3  # s of simulated time: 301 control samples
+# A full paper scenario (the rectangle at 0.1 m/s: 8 s of simulated time, 8001 control samples), so
+# "nothing lost" is shown on a whole run, as the main job records it.
+SCENARIO = ("rectangle", "harmonic", "pid_afc")
+N_PATH = 8001
 
 EXPECTED_TYPES = {
     "/joint_states": "sensor_msgs/msg/JointState",
@@ -43,8 +46,8 @@ EXPECTED_TYPES = {
 
 @pytest.fixture(scope="module")
 def run(tmp_path_factory):
-    sc = scenario("rectangle", "harmonic", "pid_afc")
-    return sc, run_scenario(sc, tmp_path_factory.mktemp("runs"), duration=DURATION)
+    sc = scenario(*SCENARIO)
+    return sc, run_scenario(sc, tmp_path_factory.mktemp("runs"))
 
 
 def test_run_folder_and_exit_statuses(run):
@@ -66,7 +69,7 @@ def test_nothing_published_is_missing(run):
         for topic, n in counts.items():
             key = topic if topic.startswith("/") else f"/{topic}"
             published[key] = published.get(key, 0) + n
-    assert published["/joint_states"] == int(DURATION * 1000) + 1
+    assert published["/joint_states"] >= N_PATH  # the path, and the few periods until the runner stops
     for topic, n in published.items():
         assert res.recorded.get(topic, 0) == n, f"{topic}: published {n}, recorded {res.recorded.get(topic)}"
 
@@ -88,10 +91,12 @@ def test_rosbags_and_mcap_ros2_read_it(run):
 
 def test_recorded_run_equals_offline_run(run):
     sc, res = run
-    ros = load_run(res.mcap, sc.name)
-    off = run_offline(load_scenario(sc), n_samples=len(ros))
+    setup = load_scenario(sc)
+    assert setup.n_samples == N_PATH
+    ros = load_run(res.mcap, sc.name).head(N_PATH)
+    off = run_offline(setup)
     d = compare(ros, off)
-    assert d["samples"] == int(DURATION * 1000) + 1
+    assert d["samples"] == N_PATH
     assert d["max_abs_diff_q"] <= 1e-9
     assert d["max_abs_diff_tau_cmd"] <= 1e-9
 
