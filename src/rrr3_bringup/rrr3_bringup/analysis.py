@@ -14,7 +14,7 @@ from typing import Any
 
 import numpy as np
 
-from rrr3_bringup.mcap_bag import open_recording
+from rrr3_bringup.mcap_bag import MissingTopicError, open_recording
 from rrr3_bringup.run_data import RunData
 
 RUN_TOPICS = ("/joint_states", "/joint_accelerations", "/joint_setpoint", "/desired_pose", "/platform_pose",
@@ -43,8 +43,6 @@ def load_run(path: str | Path, name: str | None = None) -> RunData:
     with open_recording(path) as rec:
         missing = [t for t in RUN_TOPICS if t not in rec.topics()]
         if missing:
-            from rrr3_bringup.mcap_bag import MissingTopicError
-
             raise MissingTopicError(
                 f"recording '{path}' has no topic '{missing[0]}' (it has: {', '.join(sorted(rec.topics()))})")
         js = _by_stamp(rec, "/joint_states", lambda m: (list(m.position), list(m.velocity), list(m.effort)))
@@ -100,8 +98,6 @@ def loop_diagnostics(path: str | Path) -> dict[str, np.ndarray]:
     times: list[int] = []
     with open_recording(Path(path)) as rec:
         if "/diagnostics" not in rec.topics():
-            from rrr3_bringup.mcap_bag import MissingTopicError
-
             raise MissingTopicError(f"recording '{path}' has no topic '/diagnostics'")
         for log_ns, _pub, msg in rec.messages("/diagnostics"):
             for st in msg.status:

@@ -13,7 +13,7 @@ from dataclasses import dataclass
 from pathlib import Path
 
 import numpy as np
-from rrr3_control.controller import JointController, JointMeasurement, JointSetpoint
+from rrr3_control.controller import ControllerConfig, JointController, JointMeasurement, JointSetpoint
 from rrr3_control.controller_params import controller_config
 from rrr3_model.kinematics import SingularityError
 from rrr3_ros.param_spec import load_param_files, validate_params
@@ -37,7 +37,7 @@ class Scenario:
 class ScenarioSetup:
     scenario: Scenario
     plant: PlantSetup
-    controller: object  # ControllerConfig
+    controller: ControllerConfig
     trajectory: TrajectoryGenerator
 
     @property
@@ -74,7 +74,7 @@ def run_offline(setup: ScenarioSetup, n_samples: int | None = None) -> RunData:
     """
     n = setup.n_samples if n_samples is None else n_samples
     plant = setup.plant.make_plant()
-    ctrl = JointController(setup.controller)  # type: ignore[arg-type]
+    ctrl = JointController(setup.controller)
     traj = setup.trajectory
     log = {k: np.full((n, 3), np.nan) for k in (
         "q_des", "qd_des", "q", "qd", "effort", "acceleration", "pose_des", "pose", "tau_cmd",

@@ -22,6 +22,13 @@ from rrr3_bringup.run_data import RunData
 _STYLE = {"pid": ("PID", "tab:red", "-"), "pid_afc": ("PID+AFC", "tab:blue", "-")}
 
 
+def _save(fig: plt.Figure, path: Path) -> Path:
+    fig.tight_layout()
+    fig.savefig(path, dpi=110)
+    plt.close(fig)
+    return path
+
+
 def _groups(runs: Sequence[RunData]) -> dict[str, dict[str, RunData]]:
     out: dict[str, dict[str, RunData]] = {}
     for r in runs:
@@ -51,10 +58,7 @@ def path_figure(base: str, pair: dict[str, RunData], out: Path) -> Path:
     ax.legend(loc="best", fontsize=9)
     ax.set_title(f"Tracked path: {base}")
     path = out / f"path_{base}.png"
-    fig.tight_layout()
-    fig.savefig(path, dpi=110)
-    plt.close(fig)
-    return path
+    return _save(fig, path)
 
 
 def error_figure(base: str, pair: dict[str, RunData], out: Path) -> Path:
@@ -73,10 +77,7 @@ def error_figure(base: str, pair: dict[str, RunData], out: Path) -> Path:
         a.legend(fontsize=8)
     a1.set_title(f"Tracking error: {base}")
     path = out / f"error_{base}.png"
-    fig.tight_layout()
-    fig.savefig(path, dpi=110)
-    plt.close(fig)
-    return path
+    return _save(fig, path)
 
 
 def disturbance_figure(run: RunData, out: Path) -> Path:
@@ -90,10 +91,7 @@ def disturbance_figure(run: RunData, out: Path) -> Path:
     axes[-1].set_xlabel("t (s)")
     axes[0].set_title(f"Estimated vs true disturbance: {run.name}")
     path = out / f"disturbance_{run.name}.png"
-    fig.tight_layout()
-    fig.savefig(path, dpi=110)
-    plt.close(fig)
-    return path
+    return _save(fig, path)
 
 
 def loop_figure(name: str, diag: dict[str, np.ndarray], period: float, out: Path) -> Path:
@@ -117,10 +115,7 @@ def loop_figure(name: str, diag: dict[str, np.ndarray], period: float, out: Path
         a.grid(alpha=0.3)
     a1.set_title(f"Controller loop: {name}")
     path = out / f"loop_{name}.png"
-    fig.tight_layout()
-    fig.savefig(path, dpi=110)
-    plt.close(fig)
-    return path
+    return _save(fig, path)
 
 
 def write_report(runs: Sequence[RunData], out: Path, title: str = "rrr3 results") -> list[Metrics]:
