@@ -18,6 +18,19 @@ from rrr3_bringup.report import write_report
 from rrr3_bringup.run_data import RunData
 
 
+def _reports(runs: Sequence[RunData], out: Path, title: str) -> str:
+    """Reports of the horizontal set in `out` and of the gravity set in `out`/gravity; their tables."""
+    text = []
+    flat = [r for r in runs if "gravity" not in r.name]
+    grav = [r for r in runs if "gravity" in r.name]
+    if flat:
+        text.append(markdown_table(write_report(flat, out, f"{title}, g = 0")))
+    if grav:
+        text.append("With gravity (0, -9.81) m/s^2:\n\n"
+                    + markdown_table(write_report(grav, out / "gravity", f"{title}, gravity -y")))
+    return "\n".join(text)
+
+
 def _run_one(sc: Scenario) -> RunData:
     return run_offline(load_scenario(sc))
 
@@ -44,13 +57,7 @@ def _offline(args: argparse.Namespace) -> int:
     runs = run_parallel(scenarios, args.jobs)
     elapsed = time.perf_counter() - t0
     out = Path(args.out)
-    metrics = write_report([r for r in runs if "gravity" not in r.name], out, "rrr3 offline: paper matrix, g = 0")
-    text = markdown_table(metrics)
-    grav = [r for r in runs if "gravity" in r.name]
-    if grav:
-        gm = write_report(grav, out / "gravity", "rrr3 offline: paper matrix, gravity -y")
-        text += "\nWith gravity (0, -9.81) m/s^2:\n\n" + markdown_table(gm)
-    print(text)
+    print(_reports(runs, out, "rrr3 offline: paper matrix"))
     print(f"offline: {len(runs)} runs in {elapsed:.1f} s; report in {out}/metrics.md", file=sys.stderr)
     return 0
 
@@ -95,12 +102,9 @@ def _ros(args: argparse.Namespace) -> int:
                      f"{d['max_abs_diff_tau_cmd']:.3g} | {lost_text} | {res.wall_s:.1f} |")
     _progress(len(scenarios), len(scenarios), "done")
     elapsed = time.perf_counter() - t0
-    metrics = write_report([r for r in runs if "gravity" not in r.name], out, f"rrr3 through ROS ({args.mode})")
-    grav = [r for r in runs if "gravity" in r.name]
-    if grav:
-        write_report(grav, out / "gravity", f"rrr3 through ROS ({args.mode}), gravity -y")
+    text = _reports(runs, out, f"rrr3 through ROS ({args.mode})")
     (out / "ros_vs_offline.md").write_text("# ROS run vs offline runner, same scenario\n\n" + "\n".join(lines) + "\n")
-    print(markdown_table(metrics))
+    print(text)
     print("\n".join(lines))
     print(f"{len(runs)} runs through ROS in {elapsed:.0f} s; report in {out}/metrics.md", file=sys.stderr)
     return 0
