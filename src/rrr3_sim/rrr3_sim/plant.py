@@ -164,5 +164,7 @@ class Plant:
         self._acceleration(np.zeros(3))
 
     def safe_stop(self) -> None:
-        """The documented safe state: actuator torque zero (the plant keeps integrating passively)."""
+        """The documented safe state: drives off (zero actuator torque) and brakes on (the mechanism
+        held still: velocity zero). `step` is not to be called while in it; a new command resumes."""
         self.applied = np.zeros(3)
+        self.state = State(self.state.t, self.state.theta, np.zeros(3), self.state.pose)

@@ -194,8 +194,6 @@ class PlantNode(RunnableNode):
         why = f"no valid command for {silent_s:.3f} s (timeout {self.timeout} s)"
         self.get_logger().error(f"SAFE_STOP: {why}: zero torque, brakes on")
         self.plant.safe_stop()
-        self.plant.state = type(self.plant.state)(self.plant.state.t, self.plant.state.theta,
-                                                  np.zeros(3), self.plant.state.pose)
         self.latest = np.zeros(3)
         self.safe_stops += 1
         self.set_state("SAFE_STOP", why)

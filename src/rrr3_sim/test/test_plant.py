@@ -99,3 +99,15 @@ def test_parameters_map_onto_the_core():
         plant_setup({"disturbance.constant": [5.0, 5.0]})
     with pytest.raises(ParamError, match=r"unknown parameter 'plant_node\.gravit'"):
         plant_setup({"gravit": [0.0, 0.0]})
+
+
+def test_safe_stop_disables_the_drives_and_brakes():
+    p = make()
+    for _ in range(20):
+        p.step(np.array([1.0, 0.5, -0.5]))
+    theta = p.state.theta.copy()
+    p.safe_stop()
+    s = p.sample()
+    np.testing.assert_array_equal(s.effort, np.zeros(3))
+    np.testing.assert_array_equal(s.velocity, np.zeros(3))
+    np.testing.assert_array_equal(s.position, theta)
