@@ -226,6 +226,7 @@ class Loop:
     def __init__(self, nodes: Nodes, probe: Probe) -> None:
         self.nodes = nodes
         self.probe = probe
+        self.js_readers = 0  # the probe's joint_states subscriptions so far (they outlive a run)
 
     def start(self, sc: Scenario, duration: float, tag: str = "", min_subscribers: int = 2,
               plant_parameters: dict[str, Any] | None = None) -> dict[str, NodeProcess]:
@@ -252,7 +253,11 @@ class Loop:
         """
         cmd = self.probe.record(JointState, "joint_commands")
         pose = self.probe.record(PoseStamped, "platform_pose")
-        procs = self.start(sc, duration, tag, plant_parameters={"command_timeout": LOCKSTEP_COMMAND_TIMEOUT})
+        # The plant waits for the controller and every probe joint_states reader, this run's included:
+        # a second run in the same test must not start on the first run's reader alone.
+        self.js_readers += 1
+        procs = self.start(sc, duration, tag, min_subscribers=1 + self.js_readers,
+                           plant_parameters={"command_timeout": LOCKSTEP_COMMAND_TIMEOUT})
         # The plant starts once the probe reads joint_states too, so subscribe to that last, when
         # the probe already hears the controller's commands and the plant's poses.
         self.probe.wait_for(lambda: self.probe.publishes("joint_commands", "controller_node")
