@@ -32,7 +32,7 @@ from rrr3_ros.node_main import RunnableNode, run_node
 from rrr3_ros.params import declare_params, on_param_change
 from rrr3_ros.qos import data_qos
 from sensor_msgs.msg import JointState
-from trajectory_msgs.msg import JointTrajectory
+from trajectory_msgs.msg import JointTrajectory, JointTrajectoryPoint
 
 from rrr3_control.controller import JointController, JointMeasurement, JointSetpoint, Mode
 from rrr3_control.controller_params import CONTROLLER_PARAMS, config_from_params
@@ -116,11 +116,17 @@ class ControllerNode(RunnableNode):
         self.sensor_arrived()
         self.try_compute(stamp)
 
+    @staticmethod
+    def only_point(msg: JointTrajectory, what: str) -> JointTrajectoryPoint:
+        """The one point of a streamed sample (accelerometer reading or setpoint)."""
+        if len(msg.points) != 1:
+            raise ValueError(f"{what} must carry one point, got {len(msg.points)}")
+        return msg.points[0]
+
     def on_acceleration(self, msg: JointTrajectory) -> None:
         try:
-            if len(msg.points) != 1:
-                raise ValueError(f"expected one point, got {len(msg.points)}")
-            qdd = self.ordered(list(msg.joint_names), msg.points[0].accelerations, "joint_accelerations")
+            pt = self.only_point(msg, "joint_accelerations")
+            qdd = self.ordered(list(msg.joint_names), pt.accelerations, "joint_accelerations")
         except ValueError as exc:
             self.reject("acceleration", str(exc))
             return
@@ -130,9 +136,7 @@ class ControllerNode(RunnableNode):
 
     def on_setpoint(self, msg: JointTrajectory) -> None:
         try:
-            if len(msg.points) != 1:
-                raise ValueError(f"expected one point, got {len(msg.points)}")
-            names, pt = list(msg.joint_names), msg.points[0]
+            names, pt = list(msg.joint_names), self.only_point(msg, "joint_setpoint")
             sp = JointSetpoint(self.ordered(names, pt.positions, "setpoint positions"),
                                self.ordered(names, pt.velocities, "setpoint velocities"),
                                self.ordered(names, pt.accelerations, "setpoint accelerations"))
