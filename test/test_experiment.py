@@ -41,6 +41,7 @@ EXPECTED_TYPES = {
     "/afc_estimate": "sensor_msgs/msg/JointState",
     "/clock": "rosgraph_msgs/msg/Clock",
     "/diagnostics": "diagnostic_msgs/msg/DiagnosticArray",
+    "/mechanism_markers": "visualization_msgs/msg/MarkerArray",
 }
 
 

@@ -26,7 +26,7 @@ from rrr3_bringup.analysis import RUN_TOPICS
 from rrr3_bringup.mcap_bag import open_recording
 from rrr3_bringup.offline import Scenario, load_scenario
 
-RECORD_TOPICS = (*RUN_TOPICS, "/clock", "/trajectory_done", "/diagnostics")
+RECORD_TOPICS = (*RUN_TOPICS, "/clock", "/trajectory_done", "/diagnostics", "/mechanism_markers")
 LOCKSTEP_TIMEOUT = 5.0  # s of wall time
 EXIT_SINGULAR = 3  # plant_node's status when the motion reached the singularity margin
 _SPECS = {"plant_node": PLANT_PARAMS, "controller_node": CONTROLLER_PARAMS, "trajectory_node": TRAJECTORY_PARAMS}

@@ -7,9 +7,11 @@ from collections.abc import Sequence
 
 import numpy as np
 from builtin_interfaces.msg import Time
-from geometry_msgs.msg import PoseStamped
+from geometry_msgs.msg import Point, PoseStamped
 from sensor_msgs.msg import JointState
+from std_msgs.msg import ColorRGBA
 from trajectory_msgs.msg import JointTrajectory, JointTrajectoryPoint
+from visualization_msgs.msg import Marker, MarkerArray
 
 WORLD_FRAME = "world"
 
@@ -89,3 +91,21 @@ def pose_stamped(ns: int, pose: np.ndarray, frame: str = WORLD_FRAME) -> PoseSta
 def planar_pose(msg: PoseStamped) -> np.ndarray:
     o = msg.pose.orientation
     return np.array([msg.pose.position.x, msg.pose.position.y, 2.0 * math.atan2(o.z, o.w)])
+
+
+def mechanism_markers(ns: int, base: np.ndarray, elbows: np.ndarray, platform_joints: np.ndarray,
+                      frame: str = WORLD_FRAME) -> MarkerArray:
+    """The mechanism as line markers for a viewer: legs O_i-A_i-B_i (id 0) and the platform B1-B2-B3 (id 1)."""
+    legs = Marker(type=Marker.LINE_LIST, action=Marker.ADD, id=0, ns="rrr3")
+    legs.points = [Point(x=float(p[0]), y=float(p[1]))
+                   for i in range(3) for p in (base[i], elbows[i], elbows[i], platform_joints[i])]
+    legs.color = ColorRGBA(r=0.2, g=0.4, b=0.9, a=1.0)
+    plate = Marker(type=Marker.LINE_STRIP, action=Marker.ADD, id=1, ns="rrr3")
+    plate.points = [Point(x=float(p[0]), y=float(p[1])) for p in (*platform_joints, platform_joints[0])]
+    plate.color = ColorRGBA(r=0.9, g=0.3, b=0.2, a=1.0)
+    for m in (legs, plate):
+        m.header.stamp = to_stamp(ns)
+        m.header.frame_id = frame
+        m.scale.x = 0.01  # line width, m
+        m.pose.orientation.w = 1.0
+    return MarkerArray(markers=[legs, plate])

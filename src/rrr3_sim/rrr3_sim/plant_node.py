@@ -5,7 +5,8 @@ velocity, effort = force/current sensor torque), `joint_accelerations` (trajecto
 one point whose `accelerations` are the accelerometer reading, same stamp), `platform_pose`
 (geometry_msgs/PoseStamped, true pose by forward kinematics), `disturbance` (JointState effort = the
 true injected torque, for analysis only), `/clock` in lockstep and `/diagnostics`; subscribes to
-`joint_commands` (sensor_msgs/JointState, effort per named joint).
+`joint_commands` (sensor_msgs/JointState, effort per named joint). When a viewer listens,
+`mechanism_markers` (visualization_msgs/MarkerArray, legs and platform as lines) at about 30 Hz.
 
 Timing: lockstep advances one control period per valid command whose stamp answers the current
 sample (deterministic); realtime steps on a wall timer with the latest command held. Both start
@@ -28,14 +29,15 @@ from diagnostic_msgs.msg import DiagnosticArray, DiagnosticStatus, KeyValue
 from geometry_msgs.msg import PoseStamped
 from rclpy.clock import Clock, ClockType
 from rosgraph_msgs.msg import Clock as ClockMsg
-from rrr3_model.kinematics import SingularityError
-from rrr3_ros.messages import from_stamp, joint_point, joint_state, pose_stamped, to_stamp
+from rrr3_model.kinematics import SingularityError, elbows, platform_joints
+from rrr3_ros.messages import from_stamp, joint_point, joint_state, mechanism_markers, pose_stamped, to_stamp
 from rrr3_ros.node_main import RunnableNode, run_node
 from rrr3_ros.params import declare_params
 from rrr3_ros.qos import clock_qos, data_qos
 from rrr3_ros.timebase import seconds_to_ns
 from sensor_msgs.msg import JointState
 from trajectory_msgs.msg import JointTrajectory
+from visualization_msgs.msg import MarkerArray
 
 from rrr3_sim.plant import PlantSample
 from rrr3_sim.plant_params import PLANT_PARAMS, plant_setup
@@ -43,6 +45,7 @@ from rrr3_sim.plant_params import PLANT_PARAMS, plant_setup
 EXIT_SINGULAR = 3
 RESEND_AFTER_S = 0.5  # lockstep: resend the first sample if nobody answered (late joiners)
 SAFE_REPUBLISH_S = 0.1
+MARKER_PERIOD_S = 1.0 / 30.0  # mechanism markers at about 30 Hz of simulated time, for a viewer
 
 
 class PlantNode(RunnableNode):
@@ -67,11 +70,13 @@ class PlantNode(RunnableNode):
         self.pub_pose = self.create_publisher(PoseStamped, "platform_pose", q)
         self.pub_dist = self.create_publisher(JointState, "disturbance", q)
         self.pub_diag = self.create_publisher(DiagnosticArray, "/diagnostics", q)
+        self.pub_markers = self.create_publisher(MarkerArray, "mechanism_markers", q)
+        self.marker_every = max(1, round(MARKER_PERIOD_S / self.plant.config.control_period))
         self.pub_clock = self.create_publisher(ClockMsg, "/clock", clock_qos()) if self.lockstep else None
         # realtime: only the newest command matters (a backlog would add latency); lockstep: every one.
         self.create_subscription(JointState, "joint_commands", self.on_command, q if self.lockstep else data_qos(1))
         self.published = {"joint_states": 0, "joint_accelerations": 0, "platform_pose": 0, "disturbance": 0,
-                          "/clock": 0, "/diagnostics": 0}
+                          "/clock": 0, "/diagnostics": 0, "mechanism_markers": 0}
         self.rejected = 0
         self.safe_stops = 0
         self.state = "WAITING"  # WAITING -> RUNNING <-> SAFE_STOP, or SINGULAR / DONE
@@ -223,6 +228,11 @@ class PlantNode(RunnableNode):
         if self.pub_dist.get_subscription_count():
             self.pub_dist.publish(joint_state(ns, self.names, effort=s.disturbance))
             self.published["disturbance"] += 1
+        if self.plant.steps % self.marker_every == 0 and self.pub_markers.get_subscription_count():
+            robot = self.plant.robot
+            self.pub_markers.publish(mechanism_markers(ns, robot.base_joints, elbows(robot, s.true_position),
+                                                       platform_joints(robot, s.pose)))
+            self.published["mechanism_markers"] += 1
 
     def set_state(self, state: str, message: str = "") -> None:
         self.state = state
