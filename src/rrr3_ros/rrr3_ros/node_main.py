@@ -17,7 +17,7 @@ Every rrr3 node's ``main()`` is ``sys.exit(run_node(MyNode))``. The contract:
   exit status 1.
 
 Executor: ``RRR3_EXECUTOR=single`` (default) or ``events`` (rclpy.experimental.EventsExecutor),
-or ``run_node(..., executor=...)`` to pin one. Measured with src/rrr3_ros/bench/bench_executor.py
+or ``run_node(..., executor=...)`` to pin one. Measured with bench/bench_executor.py
 (2 cores): lockstep ping-pong 1.8-3.0 k round trips/s single, 4.2-5.4 k events; both exited in
 0.16-0.22 s after one SIGINT or SIGTERM, busy or idle, in every trial. The default stays
 ``single`` because this EventsExecutor raises ``SystemError: null argument to internal routine``

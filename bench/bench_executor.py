@@ -1,6 +1,6 @@
 """Compare run_node's executors: lockstep ping-pong rate and exit time after one signal.
 
-Usage: ``python src/rrr3_ros/bench/bench_executor.py [--seconds 3] [--trials 5]``
+Usage: ``python bench/bench_executor.py [--seconds 3] [--trials 5]``
 (after ``. scripts/env.sh``). Two processes on an isolated graph: ``ping`` publishes a counter,
 ``pong`` echoes it, ``ping`` sends the next one on each echo (a sensor/command round trip).
 Then each kind's ``ping`` is stopped mid-run with SIGINT and SIGTERM ``--trials`` times; the wall
