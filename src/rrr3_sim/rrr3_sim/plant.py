@@ -87,6 +87,8 @@ class Plant:
         self.disturbance = disturbance if disturbance is not None else NoDisturbance()
         self.sensors = sensors if sensors is not None else SensorSuite({}, config.control_period, seed=0)
         self._payloads = sorted(config.payload_changes, key=lambda p: p.time)
+        # One backend for the integrator and the accelerometer's dynamics, chosen once (RRR3_BACKEND).
+        self.backend = resolve_backend()
         pose = np.asarray(config.initial_pose, dtype=float)
         theta = inverse_kinematics(robot, pose, config.working_mode)
         self.robot = self._robot_at(0.0)
@@ -141,7 +143,7 @@ class Plant:
             def total(t: float, _tau: np.ndarray = tau) -> np.ndarray:
                 return _tau + self.disturbance(t)
 
-            self.state = rk4_step(self.robot, s, total, h, self.config.singularity_margin)
+            self.state = rk4_step(self.robot, s, total, h, self.config.singularity_margin, self.backend)
         self.steps += 1
         self.state = State(self.steps * self.config.control_period, self.state.theta, self.state.theta_dot,
                            self.state.pose)
@@ -151,7 +153,7 @@ class Plant:
     def _acceleration(self, tau: np.ndarray) -> np.ndarray:
         """thetaddot under the total torque `tau`, by the integrator's backend."""
         s = self.state
-        if resolve_backend() == "numba":
+        if self.backend == "numba":
             from rrr3_model import fast  # the integrator's compiled dynamics: 200 us of numpy overhead saved
 
             return fast.forward_dynamics(self.robot, s.theta, s.theta_dot, tau, s.pose)
@@ -160,7 +162,8 @@ class Plant:
     def warm_up(self) -> None:
         """Throw-away calls of the integrator and the accelerometer's dynamics, so that JIT compilation
         (or loading its cache) happens here and not inside the first control period. State is untouched."""
-        rk4_step(self.robot, self.state, np.zeros(3), self.config.physics_dt, self.config.singularity_margin)
+        rk4_step(self.robot, self.state, np.zeros(3), self.config.physics_dt, self.config.singularity_margin,
+                 self.backend)
         self._acceleration(np.zeros(3))
 
     def safe_stop(self) -> None:

@@ -49,7 +49,6 @@ def test_numpy_backend_reading_is_the_reference_bit_for_bit(monkeypatch: pytest.
 
 
 def test_unknown_backend_is_refused_by_name(monkeypatch: pytest.MonkeyPatch) -> None:
-    plant = _moving_plant()
-    monkeypatch.setenv("RRR3_BACKEND", "fortran")
+    monkeypatch.setenv("RRR3_BACKEND", "fortran")  # the plant chooses its backend once, when built
     with pytest.raises(BackendError, match="RRR3_BACKEND must be one of auto, numpy, numba, got 'fortran'"):
-        plant.sample()
+        _moving_plant()
