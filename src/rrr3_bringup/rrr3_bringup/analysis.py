@@ -64,7 +64,7 @@ def load_run(path: str | Path, name: str | None = None) -> RunData:
         name=name or path.parent.name, t=np.asarray(stamps, dtype=float) * 1e-9,
         q_des=col(sp, 0), qd_des=col(sp, 1), q=col(js, 0), qd=col(js, 1), effort=col(js, 2),
         acceleration=col(acc), pose_des=col(pose_des), pose=col(pose), tau_cmd=col(cmd),
-        disturbance=col(dist), q_star=col(afc),
+        disturbance=col(dist), q_star=col(afc), q_true=col(js, 0), qd_true=col(js, 1), tau_applied=col(cmd),
     )
 
 

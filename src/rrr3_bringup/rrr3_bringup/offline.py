@@ -78,7 +78,7 @@ def run_offline(setup: ScenarioSetup, n_samples: int | None = None) -> RunData:
     traj = setup.trajectory
     log = {k: np.full((n, 3), np.nan) for k in (
         "q_des", "qd_des", "q", "qd", "effort", "acceleration", "pose_des", "pose", "tau_cmd",
-        "disturbance", "q_star")}
+        "disturbance", "q_star", "q_true", "qd_true", "tau_applied")}
     t = np.full(n, np.nan)
     status, message, last = "completed", "", n
     # Setpoints for every sample in one vectorised call, at the times trajectory_node reads from the
@@ -92,7 +92,8 @@ def run_offline(setup: ScenarioSetup, n_samples: int | None = None) -> RunData:
         t[k] = s.t
         row = {"q_des": sps.q[k], "qd_des": sps.qd[k], "q": s.position, "qd": s.velocity, "effort": s.effort,
                "acceleration": s.acceleration, "pose_des": sps.pose[k], "pose": s.pose, "tau_cmd": out.tau_cmd,
-               "disturbance": s.disturbance, "q_star": out.q_star}
+               "disturbance": s.disturbance, "q_star": out.q_star, "q_true": s.true_position,
+               "qd_true": s.true_velocity, "tau_applied": plant.saturate(out.tau_cmd)}
         for key, v in row.items():
             log[key][k] = v
         try:

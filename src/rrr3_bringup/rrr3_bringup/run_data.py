@@ -1,7 +1,9 @@
 """One closed-loop run as arrays: what the offline runner logs and what analysis reads back from MCAP.
 
 Row k is control sample k at time t[k]: the sensor sample, the setpoint used with it, the command
-computed from them (applied over [t_k, t_k+1)), the true disturbance and the AFC estimate.
+computed from them, the torque the plant actually applied over [t_k, t_k+1) (the command, saturated,
+or the one held when no fresh command came in time), the true joint state, the true disturbance and
+the AFC estimate.
 """
 
 from __future__ import annotations
@@ -12,7 +14,7 @@ import numpy as np
 
 RUN_FIELDS = (
     "t", "q_des", "qd_des", "q", "qd", "effort", "acceleration", "pose_des", "pose",
-    "tau_cmd", "disturbance", "q_star",
+    "tau_cmd", "disturbance", "q_star", "q_true", "qd_true", "tau_applied",
 )
 
 
@@ -31,6 +33,9 @@ class RunData:
     tau_cmd: np.ndarray  # (n, 3) command computed at t_k
     disturbance: np.ndarray  # (n, 3) true injected disturbance at t_k
     q_star: np.ndarray  # (n, 3) AFC estimate (zeros under PID)
+    q_true: np.ndarray  # (n, 3) true joint angles at t_k (the sensors' input)
+    qd_true: np.ndarray  # (n, 3) true joint velocities at t_k
+    tau_applied: np.ndarray  # (n, 3) actuator torque the plant applied over [t_k, t_k+1) (saturated)
     status: str = "completed"  # or "singular" / "failed"
     message: str = ""
     meta: dict[str, str] = field(default_factory=dict)

@@ -18,7 +18,8 @@ def synthetic(name: str, pos_err: float, phi_err: float, n: int = 101) -> RunDat
     z = np.zeros((n, 3))
     tau = np.tile([3.0, -4.0, 0.0], (n, 1))
     return RunData(name=name, t=t, q_des=z, qd_des=z, q=z + 0.002, qd=z, effort=tau, acceleration=z,
-                   pose_des=pose_des, pose=pose, tau_cmd=tau, disturbance=z + 5.0, q_star=z - 5.0)
+                   pose_des=pose_des, pose=pose, tau_cmd=tau, disturbance=z + 5.0, q_star=z - 5.0,
+                   q_true=z, qd_true=z, tau_applied=tau)
 
 
 def test_metrics_hand_computed():
