@@ -50,6 +50,14 @@ EXIT_STARTUP_ERROR = 2
 READY_TEXT = "ready: spinning"
 
 
+_process_args: list[str] | None = None
+
+
+def process_args() -> list[str]:
+    """The command line rclpy was initialised with by run_node (its ``args``, else sys.argv)."""
+    return list(_process_args) if _process_args is not None else list(sys.argv)
+
+
 class RunnableNode(Node):
     """A Node that can end its own run under :func:`run_node` and has a shutdown hook."""
 
@@ -135,6 +143,8 @@ def run_node(
     arguments for rclpy (``--ros-args ...``); None means ``sys.argv``. ``executor`` pins the
     executor kind, overriding $RRR3_EXECUTOR.
     """
+    global _process_args
+    _process_args = list(args) if args is not None else None
     prog = _program_name()
     stop = _StopRequest()
     # Handlers first, so a signal during start-up also ends in a clean exit.
