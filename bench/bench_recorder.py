@@ -18,7 +18,7 @@ import tempfile
 import time
 from pathlib import Path
 
-from rrr3_bringup.mcap_bag import open_recording
+from rrr3_bag.mcap_bag import open_recording
 from rrr3_ros.launch import NodeProcess, find_executable, isolated_env
 from rrr3_ros.node_main import READY_TEXT, RunnableNode, run_node
 
@@ -67,7 +67,7 @@ class BenchPublisher(RunnableNode):
 def run_rate(rate: float, seconds: float, workdir: Path) -> tuple[int, float, int]:
     env = isolated_env()
     out = workdir / f"bench_{int(rate)}.mcap"
-    recorder = find_executable("rrr3_bringup", "recorder_node", env)
+    recorder = find_executable("rrr3_bag", "recorder_node", env)
     with NodeProcess(recorder, workdir / f"rec_{int(rate)}.log", env=env,
                      parameters={"output": str(out), "topics": ["/bench"],
                                  "discovery_period_s": 0.1}) as rec:

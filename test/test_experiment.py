@@ -22,7 +22,7 @@ from rrr3_bringup.analysis import compare, load_run, loop_diagnostics
 from rrr3_bringup.cli import main as cli_main
 from rrr3_bringup.experiment import ExperimentError, run_scenario
 from rrr3_bringup.matrix import scenario
-from rrr3_bringup.mcap_bag import MissingTopicError, RecordingError, open_recording
+from rrr3_bag.mcap_bag import MissingTopicError, RecordingError, open_recording
 from rrr3_bringup.offline import load_scenario, run_offline
 
 # A full paper scenario (the rectangle at 0.1 m/s: 8 s of simulated time, 8001 control samples), so
@@ -136,7 +136,7 @@ def test_truncated_and_missing_recordings_get_clear_errors(run, tmp_path, capsys
 def test_missing_topic_is_named(run, tmp_path):
     """A recording without /afc_estimate: the analysis names the topic."""
     _, res = run
-    from rrr3_bringup.mcap_bag import Rosbag2McapWriter
+    from rrr3_bag.mcap_bag import Rosbag2McapWriter
 
     src = open_recording(res.mcap)
     out = tmp_path / "partial.mcap"

@@ -3,7 +3,7 @@
 <package format="3">
   <name>rrr3_bringup</name>
   <version>0.1.0</version>
-  <description>Experiment runner, MCAP recorder, playback, offline closed-loop simulator, analysis and report.</description>
+  <description>Experiment runner, offline closed-loop simulator, analysis and report.</description>
   <maintainer email="rrr3@example.com">rrr3 developers</maintainer>
   <license>Apache-2.0</license>
 
@@ -12,10 +12,10 @@
   <exec_depend>rrr3_control</exec_depend>
   <exec_depend>rrr3_trajectory</exec_depend>
   <exec_depend>rrr3_ros</exec_depend>
+  <exec_depend>rrr3_bag</exec_depend>
   <exec_depend>python3-numpy</exec_depend>
   <exec_depend>python3-matplotlib</exec_depend>
   <exec_depend>rclpy</exec_depend>
-  <exec_depend>rosgraph_msgs</exec_depend>
 
   <test_depend>python3-pytest</test_depend>
 

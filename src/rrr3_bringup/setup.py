@@ -18,12 +18,10 @@ setup(
     zip_safe=True,
     maintainer="rrr3 developers",
     maintainer_email="rrr3@example.com",
-    description="Experiment runner, MCAP recorder, playback, offline closed-loop simulator, analysis and report.",
+    description="Experiment runner, offline closed-loop simulator, analysis and report.",
     license="Apache-2.0",
     entry_points={
         "console_scripts": [
-            'recorder_node = rrr3_bringup.recorder_node:main',
-            'playback_node = rrr3_bringup.playback_node:main'
         ],
     },
 )

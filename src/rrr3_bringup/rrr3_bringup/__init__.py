@@ -1,1 +1,1 @@
-"""Experiment runner, MCAP recorder, playback, offline closed-loop simulator, analysis and report."""
+"""Experiment runner, offline closed-loop simulator, analysis and report."""

@@ -23,7 +23,7 @@ from rrr3_sim.plant_params import PLANT_PARAMS
 from rrr3_trajectory.trajectory_params import TRAJECTORY_PARAMS
 
 from rrr3_bringup.analysis import RUN_TOPICS
-from rrr3_bringup.mcap_bag import open_recording
+from rrr3_bag.mcap_bag import open_recording
 from rrr3_bringup.offline import Scenario, load_scenario
 
 RECORD_TOPICS = (*RUN_TOPICS, "/clock", "/trajectory_done", "/diagnostics", "/mechanism_markers")
@@ -118,7 +118,7 @@ def run_scenario(scenario: Scenario, out_root: Path, mode: str = "lockstep", dur
     t0 = time.monotonic()
     try:
         procs["recorder"] = NodeProcess.from_package(
-            "rrr3_bringup", "recorder_node", folder / "recorder.log", env=env, name="recorder",
+            "rrr3_bag", "recorder_node", folder / "recorder.log", env=env, name="recorder",
             parameters={"output": str(mcap), "topics": list(RECORD_TOPICS), "use_sim_time": lock})
         _wait_ready(procs["recorder"], 30.0)
         for node, pkg in _PACKAGES.items():

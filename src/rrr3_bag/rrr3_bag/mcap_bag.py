@@ -3,7 +3,7 @@
 No rclpy. What the writer puts in the file, as rosbag2_storage_mcap does:
 
 * header profile ``ros2``; one schema per message type, encoding ``ros2msg``, the complete
-  definition from :mod:`rrr3_bringup.ros_schema`; one channel per topic, message encoding
+  definition from :mod:`rrr3_bag.ros_schema`; one channel per topic, message encoding
   ``cdr``, channel metadata ``offered_qos_profiles`` (the publishers' QoS as rosbag2's YAML) and
   ``topic_type_hash`` (RIHS01);
 * a metadata record ``rosbag2`` with key ``serialized_metadata`` (rosbag2's BagMetadata YAML,
@@ -16,7 +16,7 @@ message data or when its first message is ``flush_period_s`` old (checked on eve
 on every ``flush_if_due`` call). A writer killed with SIGKILL therefore loses only the open chunk:
 fewer than ``chunk_size`` bytes plus one message, received within the last ``flush_period_s``
 (plus the interval between ``flush_if_due`` calls when messages stop arriving). The file then
-has no footer; :mod:`rrr3_bringup.recover` rebuilds a complete file from the rest.
+has no footer; :mod:`rrr3_bag.recover` rebuilds a complete file from the rest.
 """
 
 from __future__ import annotations
@@ -43,7 +43,7 @@ from mcap.stream_reader import CRCValidationError
 from mcap.writer import CompressionType, IndexType, Writer
 from mcap_ros2.decoder import DecoderFactory
 
-from rrr3_bringup import ros_schema
+from rrr3_bag import ros_schema
 
 PROFILE = "ros2"
 MESSAGE_ENCODING = "cdr"
@@ -66,7 +66,7 @@ LIVELINESS = (
     "system_default", "automatic", "manual_by_node", "manual_by_topic", "unknown",
     "best_available",
 )
-RECOVER_HINT = "python -m rrr3_bringup.recover"
+RECOVER_HINT = "python -m rrr3_bag.recover"
 
 
 class BagWriteError(ValueError):

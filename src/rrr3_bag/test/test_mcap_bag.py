@@ -13,7 +13,7 @@ from mcap.writer import Writer
 from rosbags.highlevel import AnyReader
 from rosbags.interfaces import QosHistory
 from rosbags.typesys import Stores, get_typestore
-from rrr3_bringup.mcap_bag import (
+from rrr3_bag.mcap_bag import (
     INFINITE_NS,
     BagWriteError,
     MissingTopicError,
@@ -25,8 +25,8 @@ from rrr3_bringup.mcap_bag import (
     parse_qos_profiles,
     qos_profiles_yaml,
 )
-from rrr3_bringup.recover import main as recover_main
-from rrr3_bringup.recover import recover, salvage
+from rrr3_bag.recover import main as recover_main
+from rrr3_bag.recover import recover, salvage
 
 TS = get_typestore(Stores.ROS2_JAZZY)
 ARRAY = "std_msgs/msg/Float64MultiArray"
@@ -266,7 +266,7 @@ def test_reader_errors_say_what_is_wrong(tmp_path):
     good = write_sample(tmp_path / "good.mcap", n=30, chunk_size=2000)
     data = good.read_bytes()
     (tmp_path / "cut.mcap").write_bytes(data[: len(data) * 2 // 3])
-    with pytest.raises(RecordingError, match=r"truncated.*python -m rrr3_bringup.recover"):
+    with pytest.raises(RecordingError, match=r"truncated.*python -m rrr3_bag.recover"):
         open_recording(tmp_path / "cut.mcap")
     with open_recording(good) as rec, pytest.raises(MissingTopicError) as err:
         rec.count("/nope")

@@ -9,7 +9,7 @@ import numpy as np
 import pytest
 from mcap_ros2._dynamic import generate_dynamic
 from rosbags.typesys import Stores, get_types_from_msg, get_typestore
-from rrr3_bringup.ros_schema import (
+from rrr3_bag.ros_schema import (
     DELIMITER,
     InterfaceNotFoundError,
     SchemaError,
@@ -19,7 +19,7 @@ from rrr3_bringup.ros_schema import (
     type_hash,
 )
 
-from rrr3_bringup import ros_schema
+from rrr3_bag import ros_schema
 
 TYPES = (
     "sensor_msgs/msg/JointState",

@@ -1,6 +1,6 @@
 """Replay an MCAP recording onto its topics, as ``ros2 bag play`` does (node ``player``).
 
-``ros2 run rrr3_bringup playback_node --ros-args -p input:=run.mcap [-p rate:=2.0]``
+``ros2 run rrr3_bag playback_node --ros-args -p input:=run.mcap [-p rate:=2.0]``
 
 Parameters: ``input`` (recording); ``rate`` (> 0: 2.0 plays twice as fast); ``topics`` (names to
 play; empty = all); ``publish_clock`` (publish ``/clock`` with the recorded log time of each
@@ -34,8 +34,8 @@ from rosgraph_msgs.msg import Clock as ClockMsg
 from rrr3_ros.node_main import EXIT_CALLBACK_ERROR, RunnableNode, run_node
 from rrr3_ros.qos import clock_qos, data_qos
 
-from rrr3_bringup.mcap_bag import OfferedQos, RawMessage, open_recording
-from rrr3_bringup.recorder_node import message_class
+from rrr3_bag.mcap_bag import OfferedQos, RawMessage, open_recording
+from rrr3_bag.recorder_node import message_class
 
 TICK_S = 0.001
 QUEUE_DEPTH = 1000

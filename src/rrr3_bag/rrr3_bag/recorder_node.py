@@ -1,6 +1,6 @@
 """Record ROS topics to an MCAP file readable as a rosbag2 recording (node ``recorder``).
 
-``ros2 run rrr3_bringup recorder_node --ros-args -p output:=run.mcap [-p topics:="[...]"]``
+``ros2 run rrr3_bag recorder_node --ros-args -p output:=run.mcap [-p topics:="[...]"]``
 
 Parameters: ``output`` (path ending in .mcap, must not exist unless ``overwrite``); ``topics``
 (names to record; empty = every non-hidden topic, the graph re-checked every
@@ -20,7 +20,7 @@ writes the footer and logs the per-topic counts. Loss bound on SIGKILL (or power
 flushed): only the open chunk is lost, i.e. the messages received in the last
 ``1.5 * flush_period_s`` (the writer closes a chunk once its first message is ``flush_period_s``
 old, checked on each message and every ``flush_period_s / 2``), and fewer than ``chunk_size``
-bytes of them; ``python -m rrr3_bringup.recover`` turns the rest into a complete file.
+bytes of them; ``python -m rrr3_bag.recover`` turns the rest into a complete file.
 """
 
 from __future__ import annotations
@@ -39,7 +39,7 @@ from rclpy.topic_or_service_is_hidden import topic_or_service_is_hidden
 from rrr3_ros.node_main import RunnableNode, run_node
 from rrr3_ros.qos import adapt_request_to_offers
 
-from rrr3_bringup.mcap_bag import (
+from rrr3_bag.mcap_bag import (
     CHUNK_SIZE,
     FLUSH_PERIOD_S,
     INFINITE_NS,

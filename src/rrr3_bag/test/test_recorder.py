@@ -10,14 +10,14 @@ from pathlib import Path
 
 import pytest
 from rosbags.highlevel import AnyReader
-from rrr3_bringup.mcap_bag import (
+from rrr3_bag.mcap_bag import (
     OfferedQos,
     RecordingError,
     check_mcap_file,
     open_recording,
 )
-from rrr3_bringup.recover import salvage
-from rrr3_bringup.ros_schema import ros2msg_schema, type_hash
+from rrr3_bag.recover import salvage
+from rrr3_bag.ros_schema import ros2msg_schema, type_hash
 from rrr3_ros.launch import NodeProcess, find_executable, isolated_env
 from rrr3_ros.node_main import READY_TEXT
 
@@ -38,7 +38,7 @@ def env() -> dict[str, str]:
 
 def recorder(tmp_path: Path, env: dict[str, str], tag: str, **params) -> NodeProcess:
     params.setdefault("discovery_period_s", 0.2)
-    return NodeProcess(find_executable("rrr3_bringup", "recorder_node", env),
+    return NodeProcess(find_executable("rrr3_bag", "recorder_node", env),
                        tmp_path / f"{tag}_recorder.log", parameters=params, env=env)
 
 

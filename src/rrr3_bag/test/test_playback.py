@@ -8,7 +8,7 @@ from pathlib import Path
 import numpy as np
 import pytest
 from rosbags.typesys import Stores, get_typestore
-from rrr3_bringup.mcap_bag import OfferedQos, Rosbag2McapWriter, open_recording
+from rrr3_bag.mcap_bag import OfferedQos, Rosbag2McapWriter, open_recording
 from rrr3_ros.launch import NodeProcess, find_executable, isolated_env
 from rrr3_ros.node_main import READY_TEXT
 from scipy.stats import theilslopes
@@ -75,7 +75,7 @@ def env() -> dict[str, str]:
 
 
 def _node(exe: str, tmp_path: Path, env: dict[str, str], tag: str, **params) -> NodeProcess:
-    return NodeProcess(find_executable("rrr3_bringup", exe, env), tmp_path / f"{tag}.log",
+    return NodeProcess(find_executable("rrr3_bag", exe, env), tmp_path / f"{tag}.log",
                        parameters=params, env=env)
 
 

@@ -1,6 +1,6 @@
 """Salvage every complete message of a damaged MCAP recording into a new, complete file.
 
-``python -m rrr3_bringup.recover IN.mcap OUT.mcap`` (or :func:`recover`). For a recorder killed
+``python -m rrr3_bag.recover IN.mcap OUT.mcap`` (or :func:`recover`). For a recorder killed
 with SIGKILL (no footer), a copy cut short, or a file with a damaged chunk.
 
 The input is scanned record by record from the start, without trusting any index: schemas,
@@ -9,7 +9,7 @@ checked against their CRC and a damaged one is skipped; the last chunk, if cut s
 every message record that is complete in it (uncompressed chunks only, the recorder's kind;
 such messages cannot be CRC-checked). Scanning stops at the end of the data section, at the
 end of the file, or at bytes that are not an MCAP record. The output is written with
-:class:`~rrr3_bringup.mcap_bag.Rosbag2McapWriter` using the original schemas, channel metadata
+:class:`~rrr3_bag.mcap_bag.Rosbag2McapWriter` using the original schemas, channel metadata
 and times, the original rosbag2 ``custom_data`` plus ``recovered_from``.
 """
 
@@ -31,7 +31,7 @@ from mcap.opcode import Opcode
 from mcap.records import Channel, Chunk, Header, Message, Metadata, Schema
 from mcap.stream_reader import CRCValidationError, breakup_chunk
 
-from rrr3_bringup.mcap_bag import (
+from rrr3_bag.mcap_bag import (
     FOOTER_AND_MAGIC_SIZE,
     FOOTER_PREFIX,
     MAGIC,
@@ -263,7 +263,7 @@ def recover(src: Path | str, dst: Path | str) -> dict[str, int]:
 
 def main(argv: list[str] | None = None) -> int:
     parser = argparse.ArgumentParser(
-        prog="python -m rrr3_bringup.recover",
+        prog="python -m rrr3_bag.recover",
         description="Salvage the complete messages of a damaged or unfinished MCAP recording.",
     )
     parser.add_argument("input", type=Path, help="damaged recording (.mcap)")
