@@ -18,11 +18,11 @@ from pathlib import Path
 import numpy as np
 import pytest
 from rosbags.highlevel import AnyReader
+from rrr3_bag.mcap_bag import MissingTopicError, RecordingError, open_recording
 from rrr3_bringup.analysis import compare, load_run, loop_diagnostics
 from rrr3_bringup.cli import main as cli_main
 from rrr3_bringup.experiment import ExperimentError, run_scenario
 from rrr3_bringup.matrix import scenario
-from rrr3_bag.mcap_bag import MissingTopicError, RecordingError, open_recording
 from rrr3_bringup.offline import load_scenario, run_offline
 
 # A full paper scenario (the rectangle at 0.1 m/s: 8 s of simulated time, 8001 control samples), so

@@ -13,8 +13,8 @@ from pathlib import Path
 from typing import Any
 
 import numpy as np
-
 from rrr3_bag.mcap_bag import MissingTopicError, open_recording
+
 from rrr3_bringup.run_data import RunData
 
 RUN_TOPICS = ("/joint_states", "/joint_accelerations", "/joint_setpoint", "/desired_pose", "/platform_pose",

@@ -15,6 +15,7 @@ from dataclasses import asdict, dataclass, field
 from pathlib import Path
 from typing import Any
 
+from rrr3_bag.mcap_bag import open_recording
 from rrr3_control.controller_params import CONTROLLER_PARAMS
 from rrr3_ros.launch import NodeProcess, isolated_env
 from rrr3_ros.node_main import READY_TEXT
@@ -23,7 +24,6 @@ from rrr3_sim.plant_params import PLANT_PARAMS
 from rrr3_trajectory.trajectory_params import TRAJECTORY_PARAMS
 
 from rrr3_bringup.analysis import RUN_TOPICS
-from rrr3_bag.mcap_bag import open_recording
 from rrr3_bringup.offline import Scenario, load_scenario
 
 RECORD_TOPICS = (*RUN_TOPICS, "/clock", "/trajectory_done", "/diagnostics", "/mechanism_markers")
