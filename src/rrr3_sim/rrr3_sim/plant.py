@@ -171,3 +171,13 @@ class Plant:
         held still: velocity zero). `step` is not to be called while in it; a new command resumes."""
         self.applied = np.zeros(3)
         self.state = State(self.state.t, self.state.theta, np.zeros(3), self.state.pose)
+
+    def hold(self) -> State:
+        """One control period in the safe state: time goes on (a realtime plant's clock does not stop),
+        the braked mechanism does not move and no torque is applied."""
+        self.safe_stop()
+        self.steps += 1
+        self.state = State(self.steps * self.config.control_period, self.state.theta, self.state.theta_dot,
+                           self.state.pose)
+        self.robot = self._robot_at(self.state.t)
+        return self.state
