@@ -15,7 +15,8 @@
   <exec_depend>rrr3_bag</exec_depend>
   <exec_depend>python3-numpy</exec_depend>
   <exec_depend>python3-matplotlib</exec_depend>
-  <exec_depend>rclpy</exec_depend>
+  <exec_depend>python3-numba</exec_depend>
+  <exec_depend>ament_index_python</exec_depend>
 
   <test_depend>python3-pytest</test_depend>
 

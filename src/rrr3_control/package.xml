@@ -7,15 +7,12 @@
   <maintainer email="rrr3@example.com">rrr3 developers</maintainer>
   <license>Apache-2.0</license>
 
-  <exec_depend>rrr3_model</exec_depend>
   <exec_depend>rrr3_ros</exec_depend>
   <exec_depend>python3-numpy</exec_depend>
   <exec_depend>rclpy</exec_depend>
   <exec_depend>sensor_msgs</exec_depend>
   <exec_depend>trajectory_msgs</exec_depend>
-  <exec_depend>std_msgs</exec_depend>
   <exec_depend>diagnostic_msgs</exec_depend>
-  <exec_depend>rosgraph_msgs</exec_depend>
 
   <test_depend>python3-pytest</test_depend>
 
