@@ -15,6 +15,8 @@ setup(
     ],
     package_data={package_name: ["*.yaml"]},
     install_requires=["setuptools"],
+    extras_require={"test": ["pytest"]},  # colcon test runs pytest (else unittest, which finds nothing)
+    tests_require=["pytest"],
     zip_safe=True,
     maintainer="rrr3 developers",
     maintainer_email="rrr3@example.com",
