@@ -6,6 +6,8 @@ from __future__ import annotations
 import itertools
 from pathlib import Path
 
+from ament_index_python.packages import PackageNotFoundError, get_package_share_directory
+
 from rrr3_bringup.offline import Scenario
 
 PATHS = ("triangle", "rectangle")
@@ -14,19 +16,14 @@ CONTROLLERS = ("pid", "pid_afc")
 
 
 def config_dir() -> Path:
-    """config/paper as installed (ament share) or, in a source checkout, beside the package."""
+    """config/paper in rrr3_bringup's installed share directory, found through the ament index (so the
+    scenarios resolve from any working directory, as `ros2 launch` finds them)."""
     try:
-        from ament_index_python.packages import PackageNotFoundError, get_package_share_directory
-
-        try:
-            share = Path(get_package_share_directory("rrr3_bringup")) / "config" / "paper"
-            if share.is_dir():
-                return share
-        except PackageNotFoundError:
-            pass
-    except ImportError:
-        pass
-    return Path(__file__).resolve().parent.parent / "config" / "paper"
+        share = get_package_share_directory("rrr3_bringup")
+    except PackageNotFoundError:
+        raise ValueError("rrr3_bringup is not in the ament index (AMENT_PREFIX_PATH): source the workspace "
+                         "first (. scripts/env.sh, or source install/setup.bash)") from None
+    return Path(share) / "config" / "paper"
 
 
 def scenario(path: str, disturbance: str, controller: str, gravity: bool = False,

@@ -6,7 +6,7 @@ plant_node:
     control_period: 0.001      # s: sensors sampled and commands applied at 1 kHz
     physics_dt: 0.001          # s: RK4 step (divides control_period)
     torque_limit: 100.0        # N m: far above what the paper's runs need
-    gravity: [0.0, 0.0]        # horizontal plane (see DESIGN.md and gravity.yaml)
+    gravity: [0.0, 0.0]        # horizontal plane; gravity.yaml makes it vertical
 controller_node:
   ros__parameters:
     timing_mode: lockstep
