@@ -333,8 +333,15 @@ def _add_body(p: np.ndarray, j: int, w: np.ndarray, vx: np.ndarray, vy: np.ndarr
 def _forward_dynamics(p: np.ndarray, theta: np.ndarray, theta_dot: np.ndarray, tau: np.ndarray, pose: np.ndarray,
                       out: np.ndarray, ws: Work) -> int:
     """thetaddot = M^-1 (tau + tau_f - C thetadot - G) (eq. 22-23) into `out`; dynamics._rates/_assemble in loops."""
+    _legs(p, theta, pose, ws[0], ws[1], ws[2])
+    return _dynamics_from_legs(p, theta_dot, tau, out, ws)
+
+
+@_jit
+def _dynamics_from_legs(p: np.ndarray, theta_dot: np.ndarray, tau: np.ndarray, out: np.ndarray, ws: Work) -> int:
+    """`_forward_dynamics` with the leg vectors a, d, b of the state already in ws[0:3]: `_forward_kinematics`
+    leaves them there at the pose it returns, so the integrator does not recompute their 8 sines and cosines."""
     a, d, b, lu, piv, jm, rel, beta, vrows, m, rows, xd, dd, q, rhs = ws
-    _legs(p, theta, pose, a, d, b)
     if not _factor_parallel_jacobian(p, d, b, lu, piv, m):  # m is scratch until M is summed
         return PARALLEL_SINGULAR
     # J = A^-1 B (xdot = J thetadot), column j solves A x = bd_j e_j.
@@ -439,39 +446,66 @@ def forward_dynamics_kernel(p: np.ndarray, theta: np.ndarray, theta_dot: np.ndar
     return OK, -1
 
 
-@_jit
-def rk4_step_kernel(p: np.ndarray, theta: np.ndarray, theta_dot: np.ndarray, pose: np.ndarray, tau: np.ndarray,
-                    dt: float, margin: float) -> tuple[int, np.ndarray, np.ndarray, np.ndarray, float, float]:
-    """One RK4 step (integrate.rk4_step); tau (3, 3) holds the torque at t, t + dt/2, t + dt.
+@_jit_inline
+def _det3(m: np.ndarray) -> float:
+    return (m[0, 0] * (m[1, 1] * m[2, 2] - m[1, 2] * m[2, 1]) - m[0, 1] * (m[1, 0] * m[2, 2] - m[1, 2] * m[2, 0])
+            + m[0, 2] * (m[1, 0] * m[2, 1] - m[1, 1] * m[2, 0]))
 
-    Returns (status, theta, theta_dot, pose, parallel measure, serial measure) at t + dt.
-    """
-    th_n, thd_n, pose_n = np.empty(3), np.empty(3), np.empty(3)
+
+@_jit
+def _parallel_measure(m: np.ndarray, margin: float) -> float:
+    """sigma_min / sigma_max of the scaled A in `m` (overwritten), or the lower bound |det| / |m|_F^3 when that
+    already clears `margin` (sigma_1 sigma_2 sigma_3 = |det|, sigma_max <= |m|_F): Jacobi only near the margin."""
+    fro2 = 0.0
+    for i in range(3):
+        fro2 += m[i, 0] ** 2 + m[i, 1] ** 2 + m[i, 2] ** 2
+    bound = abs(_det3(m)) / (fro2 * math.sqrt(fro2))
+    if bound >= 2.0 * margin:  # a factor 2 of slack for the round-off of the determinant
+        return bound
+    return _singular_value_ratio(m)
+
+
+RK4Work = tuple  # the scratch arrays of `rk4_workspace`
+
+
+@_jit
+def rk4_workspace() -> RK4Work:
+    """Everything `rk4_into` writes besides its outputs, allocated once for many steps."""
+    # _workspace, xdot, k_s = (thetadot, thetaddot) of stage s, stage theta, thetadot, pose guess, pose
+    return (_workspace(), np.empty(3), np.zeros((4, 3)), np.zeros((4, 3)), np.empty(3), np.empty(3), np.empty(3),
+            np.empty(3))
+
+
+@_jit
+def rk4_into(p: np.ndarray, theta: np.ndarray, theta_dot: np.ndarray, pose: np.ndarray, tau: np.ndarray,
+             dt: float, margin: float, rw: RK4Work, th_n: np.ndarray, thd_n: np.ndarray, pose_n: np.ndarray,
+             measures: np.ndarray) -> int:
+    """One RK4 step (integrate.rk4_step) into th_n, thd_n, pose_n; tau (3, 3) holds the torque at t, t + dt/2,
+    t + dt. Returns the status; `measures` gets (parallel, serial) at t + dt, the parallel one as in
+    `_parallel_measure`."""
+    measures[0], measures[1] = math.nan, math.nan
     for j in range(3):
         if not (math.isfinite(theta[j]) and math.isfinite(theta_dot[j]) and math.isfinite(pose[j])):
-            return BAD_STATE, th_n, thd_n, pose_n, math.nan, math.nan
+            return BAD_STATE
         for r in range(3):
             if not math.isfinite(tau[r, j]):
-                return BAD_TORQUE, th_n, thd_n, pose_n, math.nan, math.nan
-    ws = _workspace()
-    xd = np.empty(3)
+                return BAD_TORQUE
+    ws, xd, kv, ka, th, thd, guess, pose_s = rw
     status = _task_velocity(p, theta, theta_dot, pose, xd, ws)
     if status != OK:
-        return status, th_n, thd_n, pose_n, math.nan, math.nan
-    kv, ka = np.zeros((4, 3)), np.zeros((4, 3))  # k_s = (thetadot, thetaddot) of stage s
-    th, thd, guess, pose_s = np.empty(3), np.empty(3), np.empty(3), np.empty(3)
+        return status
     for s in range(4):
         h = 0.0 if s == 0 else (dt if s == 3 else 0.5 * dt)
         prev = max(s - 1, 0)
         for j in range(3):
-            th[j] = theta[j] + h * kv[prev, j]
-            thd[j] = theta_dot[j] + h * ka[prev, j]
+            th[j] = theta[j] + h * kv[prev, j] if s > 0 else theta[j]
+            thd[j] = theta_dot[j] + h * ka[prev, j] if s > 0 else theta_dot[j]
             guess[j] = pose[j] + h * xd[j]
         status = _forward_kinematics(p, th, guess, pose_s, ws)
-        if status == OK:
-            status = _forward_dynamics(p, th, thd, tau[(s + 1) // 2], pose_s, ka[s], ws)
+        if status == OK:  # the legs at (th, pose_s) are in ws
+            status = _dynamics_from_legs(p, thd, tau[(s + 1) // 2], ka[s], ws)
         if status != OK:
-            return status, th_n, thd_n, pose_n, math.nan, math.nan
+            return status
         for j in range(3):
             kv[s, j] = thd[j]
     finite = True
@@ -481,23 +515,42 @@ def rk4_step_kernel(p: np.ndarray, theta: np.ndarray, theta_dot: np.ndarray, pos
         guess[j] = pose[j] + dt * xd[j]
         finite = finite and math.isfinite(th_n[j]) and math.isfinite(thd_n[j])
     if not finite:
-        return NON_FINITE, th_n, thd_n, pose_n, math.nan, math.nan
+        return NON_FINITE
     status = _forward_kinematics(p, th_n, guess, pose_n, ws)
     if status != OK:
-        return status, th_n, thd_n, pose_n, math.nan, math.nan
+        return status
     # jacobians.singularity_measures: A scaled to unit distal rows and rotation column / l3; min |B_ii| / (l1 l2).
-    a, d, b, am = ws[0], ws[1], ws[2], ws[3]
-    _legs(p, th_n, pose_n, a, d, b)
+    a, d, b, am = ws[0], ws[1], ws[2], ws[3]  # the legs at (th_n, pose_n), left by _forward_kinematics
     _scaled_parallel_jacobian(p, d, b, am)
     serial = math.inf
     for i in range(3):
         serial = min(serial, abs(a[i, 0] * d[i, 1] - a[i, 1] * d[i, 0]) / (p[_L1] * p[_L2]))
-    parallel = _singular_value_ratio(am)
+    # The exact parallel measure whenever a message will quote it; the cheap bound otherwise.
+    parallel = _parallel_measure(am, margin) if serial >= margin else _singular_value_ratio(am)
+    measures[0], measures[1] = parallel, serial
     if parallel < margin:
-        status = PARALLEL_MARGIN
-    elif serial < margin:
-        status = SERIAL_MARGIN
-    return status, th_n, thd_n, pose_n, parallel, serial
+        return PARALLEL_MARGIN
+    if serial < margin:
+        return SERIAL_MARGIN
+    return OK
+
+
+@_jit
+def rk4_step_kernel(p: np.ndarray, theta: np.ndarray, theta_dot: np.ndarray, pose: np.ndarray, tau: np.ndarray,
+                    dt: float, margin: float) -> tuple[int, np.ndarray, np.ndarray, np.ndarray, float, float]:
+    """One RK4 step (integrate.rk4_step); tau (3, 3) holds the torque at t, t + dt/2, t + dt.
+
+    Returns (status, theta, theta_dot, pose, parallel measure, serial measure) at t + dt (`rk4_into`).
+    """
+    th_n, thd_n, pose_n, measures = np.empty(3), np.empty(3), np.empty(3), np.empty(2)
+    status = rk4_into(p, theta, theta_dot, pose, tau, dt, margin, rk4_workspace(), th_n, thd_n, pose_n, measures)
+    return status, th_n, thd_n, pose_n, measures[0], measures[1]
+
+
+# Public names for compiled callers (rrr3_bringup.batch's closed loop): the same kernels, not copies.
+workspace = _workspace
+forward_dynamics_into = _forward_dynamics
+dynamics_from_legs = _dynamics_from_legs  # ws of an `rk4_into` that returned OK holds the legs of its result
 
 
 # ---------------------------------------------------------------- Python wrappers
@@ -546,6 +599,20 @@ def _state_vector(name: str, value: np.ndarray) -> np.ndarray:
     return v
 
 
+def integration_error(status: int, t: float, dt: float, parallel: float, serial: float,
+                      margin: float) -> SingularityError:
+    """The SingularityError of a failed `rk4_into` status (not BAD_STATE / BAD_TORQUE) for the step from t."""
+    if status == NON_FINITE:
+        return SingularityError(f"integration produced non-finite values at t = {t + dt:.6g} s")
+    if status in (PARALLEL_MARGIN, SERIAL_MARGIN):
+        kind = "parallel" if status == PARALLEL_MARGIN else "serial"
+        return SingularityError(
+            f"{kind} singularity reached at t = {t + dt:.6g} s: measures parallel {parallel:.3g}, "
+            f"serial {serial:.3g} < margin {margin:.3g}; stopping instead of integrating on"
+        )
+    return SingularityError(_MESSAGES[status])
+
+
 def rk4_step(robot: RobotParams, t: float, theta: np.ndarray, theta_dot: np.ndarray, pose: np.ndarray,
              tau: np.ndarray, dt: float, margin: float) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
     """(theta, theta_dot, pose) one RK4 step after t; tau from `stage_torques`. Errors as integrate.rk4_step's."""
@@ -561,15 +628,7 @@ def rk4_step(robot: RobotParams, t: float, theta: np.ndarray, theta_dot: np.ndar
         raise ValueError(f"'{name}' contains NaN or infinite values: {state[name]!r}")
     if status == BAD_TORQUE:
         raise ValueError(f"'tau' contains NaN or infinite values: {tau!r}")
-    if status == NON_FINITE:
-        raise SingularityError(f"integration produced non-finite values at t = {t + dt:.6g} s")
-    if status in (PARALLEL_MARGIN, SERIAL_MARGIN):
-        kind = "parallel" if status == PARALLEL_MARGIN else "serial"
-        raise SingularityError(
-            f"{kind} singularity reached at t = {t + dt:.6g} s: measures parallel {par:.3g}, "
-            f"serial {ser:.3g} < margin {margin:.3g}; stopping instead of integrating on"
-        )
-    raise SingularityError(_MESSAGES[status])
+    raise integration_error(status, t, dt, par, ser, margin)
 
 
 def forward_dynamics(robot: RobotParams, theta: np.ndarray, theta_dot: np.ndarray, tau: np.ndarray,

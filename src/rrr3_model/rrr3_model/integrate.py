@@ -7,8 +7,8 @@ singularity measure below the margin raises `SingularityError` instead of integr
 
 Backends: `rk4_step` runs the compiled kernel of `rrr3_model.fast` (numba, same results to round-off)
 when numba is importable, else this module's numpy code, which stays the reference. Choose with the
-`backend` argument or the environment variable RRR3_BACKEND = numpy | numba | auto (the default), which
-`rk4_step` reads once per process.
+`backend` argument: numpy | numba | auto (the default: numba when installed). No environment variable
+chooses it: the plant takes it from its configuration (`PlantConfig.backend`).
 """
 
 from __future__ import annotations
@@ -16,7 +16,6 @@ from __future__ import annotations
 import functools
 import importlib.util
 import math
-import os
 from collections.abc import Callable
 from dataclasses import dataclass
 from types import ModuleType
@@ -42,23 +41,15 @@ def _numba_available() -> bool:
     return importlib.util.find_spec("numba") is not None
 
 
-def resolve_backend(backend: str | None = None) -> str:
-    """'numpy' or 'numba' for a `backend` argument; None reads RRR3_BACKEND (default 'auto': numba if installed)."""
-    source = "backend" if backend is not None else "RRR3_BACKEND"
-    name = backend if backend is not None else os.environ.get("RRR3_BACKEND", "auto")
-    if name not in BACKENDS:
-        raise BackendError(f"{source} must be one of {', '.join(BACKENDS)}, got {name!r}")
-    if name == "auto":
+def resolve_backend(backend: str = "auto") -> str:
+    """'numpy' or 'numba' for a `backend` name ('auto': numba if installed)."""
+    if backend not in BACKENDS:
+        raise BackendError(f"backend must be one of {', '.join(BACKENDS)}, got {backend!r}")
+    if backend == "auto":
         return "numba" if _numba_available() else "numpy"
-    if name == "numba" and not _numba_available():
-        raise BackendError(f"{source} = 'numba' but numba is not installed (pip install numba, see requirements.txt)")
-    return name
-
-
-@functools.cache
-def _default_backend() -> str:
-    """RRR3_BACKEND, read at the first step (reading os.environ every step cost ~1 us)."""
-    return resolve_backend(None)
+    if backend == "numba" and not _numba_available():
+        raise BackendError("backend = 'numba' but numba is not installed (pip install numba, see requirements.txt)")
+    return backend
 
 
 @functools.cache
@@ -87,17 +78,16 @@ def make_state(robot: RobotParams, t: float, theta: np.ndarray, theta_dot: np.nd
 
 
 def rk4_step(robot: RobotParams, s: State, tau: TorqueInput, dt: float,
-             margin: float = DEFAULT_MARGIN, backend: str | None = None) -> State:
+             margin: float = DEFAULT_MARGIN, backend: str = "auto") -> State:
     """One classical RK4 step of thetaddot = f(theta, thetadot, tau(t)); tau constant or a function of t.
 
-    A function tau is evaluated at t, t + dt/2 and t + dt. `backend` is 'numba', 'numpy' or 'auto'; None
-    takes RRR3_BACKEND as read at the first such call (module docstring).
+    A function tau is evaluated at t, t + dt/2 and t + dt. `backend` is 'numba', 'numpy' or 'auto'.
     """
     if not (math.isfinite(dt) and dt > 0.0):
         raise ValueError(f"'dt' must be a finite time step > 0 s, got {dt!r}")
     if not (0.0 <= margin < 1.0):
         raise ValueError(f"'margin' must lie in [0, 1), got {margin!r}")
-    if (_default_backend() if backend is None else resolve_backend(backend)) == "numba":
+    if resolve_backend(backend) == "numba":
         fast = _fast()
         theta, theta_dot, pose = fast.rk4_step(
             robot, s.t, s.theta, s.theta_dot, s.pose, fast.stage_torques(tau, s.t, dt), dt, margin

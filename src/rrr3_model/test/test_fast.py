@@ -203,17 +203,11 @@ def test_robot_constants_are_packed_once_per_robot() -> None:
 def test_backend_selection(monkeypatch: pytest.MonkeyPatch) -> None:
     assert resolve_backend("numpy") == "numpy"
     assert resolve_backend("numba") == "numba"
-    monkeypatch.setenv("RRR3_BACKEND", "numpy")
-    assert resolve_backend(None) == "numpy"
-    monkeypatch.delenv("RRR3_BACKEND")
-    assert resolve_backend(None) == "numba"  # numba is pinned in requirements.txt, so 'auto' finds it
+    monkeypatch.setenv("RRR3_BACKEND", "numpy")  # no hidden state: the environment chooses nothing
+    assert resolve_backend() == "numba"  # numba is pinned in requirements.txt, so 'auto' finds it
     with pytest.raises(BackendError, match="backend must be one of auto, numpy, numba, got 'cuda'"):
         resolve_backend("cuda")
-    monkeypatch.setenv("RRR3_BACKEND", "fortran")
-    with pytest.raises(BackendError, match="RRR3_BACKEND must be one of"):
-        resolve_backend(None)
     monkeypatch.setattr(integrate, "_numba_available", lambda: False)
-    monkeypatch.setenv("RRR3_BACKEND", "auto")
-    assert resolve_backend(None) == "numpy"
+    assert resolve_backend("auto") == "numpy"
     with pytest.raises(BackendError, match="numba is not installed"):
         resolve_backend("numba")
