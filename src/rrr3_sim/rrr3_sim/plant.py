@@ -87,8 +87,8 @@ class Plant:
         self.disturbance = disturbance if disturbance is not None else NoDisturbance()
         self.sensors = sensors if sensors is not None else SensorSuite({}, config.control_period, seed=0)
         self._payloads = sorted(config.payload_changes, key=lambda p: p.time)
-        # One backend for the integrator and the accelerometer's dynamics, chosen once (RRR3_BACKEND).
-        self.backend = resolve_backend()
+        # One backend for the integrator and the accelerometer's dynamics, chosen once, by the configuration.
+        self.backend = resolve_backend(getattr(config, "backend", "auto"))
         pose = np.asarray(config.initial_pose, dtype=float)
         theta = inverse_kinematics(robot, pose, config.working_mode)
         self.robot = self._robot_at(0.0)

@@ -2,6 +2,8 @@
 
 from __future__ import annotations
 
+from dataclasses import replace
+
 import numpy as np
 import pytest
 from rrr3_model.dynamics import forward_dynamics
@@ -15,9 +17,17 @@ from rrr3_model import fast
 TAU = np.array([0.4, -0.3, 0.2])
 
 
-def _moving_plant() -> Plant:
+def _config(backend: str) -> PlantConfig:
+    cfg = PlantConfig(initial_pose=(0.5, 0.2887, 0.05))
+    if not hasattr(cfg, "backend"):  # until PlantConfig carries its `backend` field
+        object.__setattr__(cfg, "backend", backend)
+        return cfg
+    return replace(cfg, backend=backend)
+
+
+def _moving_plant(backend: str = "auto") -> Plant:
     """A plant a few periods into a motion, so velocity, torque and disturbance are all non-zero."""
-    plant = Plant(paper_robot(), PlantConfig(initial_pose=(0.5, 0.2887, 0.05)), ConstantDisturbance(1.5))
+    plant = Plant(paper_robot(), _config(backend), ConstantDisturbance(1.5))
     for _ in range(5):
         plant.step(TAU)
     assert np.all(plant.state.theta_dot != 0.0)
@@ -29,9 +39,8 @@ def _reference(plant: Plant, sample_disturbance: np.ndarray) -> np.ndarray:
     return forward_dynamics(plant.robot, s.theta, s.theta_dot, plant.applied + sample_disturbance, s.pose)
 
 
-def test_numba_reading_is_the_compiled_dynamics_and_agrees_with_numpy(monkeypatch: pytest.MonkeyPatch) -> None:
-    monkeypatch.setenv("RRR3_BACKEND", "numba")
-    plant = _moving_plant()
+def test_numba_reading_is_the_compiled_dynamics_and_agrees_with_numpy() -> None:
+    plant = _moving_plant("numba")
     s = plant.sample()
     st = plant.state
     compiled = fast.forward_dynamics(plant.robot, st.theta, st.theta_dot, plant.applied + s.disturbance, st.pose)
@@ -41,14 +50,14 @@ def test_numba_reading_is_the_compiled_dynamics_and_agrees_with_numpy(monkeypatc
     assert np.allclose(s.true_acceleration, ref, rtol=1e-11, atol=1e-12)
 
 
-def test_numpy_backend_reading_is_the_reference_bit_for_bit(monkeypatch: pytest.MonkeyPatch) -> None:
-    monkeypatch.setenv("RRR3_BACKEND", "numpy")
-    plant = _moving_plant()
+def test_numpy_backend_reading_is_the_reference_bit_for_bit() -> None:
+    plant = _moving_plant("numpy")
     s = plant.sample()
     assert np.array_equal(s.true_acceleration, _reference(plant, s.disturbance))
 
 
 def test_unknown_backend_is_refused_by_name(monkeypatch: pytest.MonkeyPatch) -> None:
-    monkeypatch.setenv("RRR3_BACKEND", "fortran")  # the plant chooses its backend once, when built
-    with pytest.raises(BackendError, match="RRR3_BACKEND must be one of auto, numpy, numba, got 'fortran'"):
-        _moving_plant()
+    monkeypatch.setenv("RRR3_BACKEND", "numpy")  # hidden state no more: the environment chooses nothing
+    assert _moving_plant().backend == "numba"
+    with pytest.raises(BackendError, match="backend must be one of auto, numpy, numba, got 'fortran'"):
+        _moving_plant("fortran")
