@@ -7,6 +7,7 @@
   <maintainer email="rrr3@example.com">rrr3 developers</maintainer>
   <license>Apache-2.0</license>
 
+  <exec_depend>rrr3_model</exec_depend>
   <exec_depend>rclpy</exec_depend>
   <exec_depend>python3-numpy</exec_depend>
   <exec_depend>python3-yaml</exec_depend>
@@ -19,7 +20,6 @@
   <exec_depend>rcl_interfaces</exec_depend>
 
   <test_depend>python3-pytest</test_depend>
-  <test_depend>rrr3_model</test_depend>
 
   <export>
     <build_type>ament_python</build_type>
