@@ -1,4 +1,5 @@
-# Source me: activates the venv and the colcon workspace (AMENT_PREFIX_PATH, PYTHONPATH).
+# Source me: activates the venv and the colcon workspace (AMENT_PREFIX_PATH, PYTHONPATH, and PATH with
+# the workspace's `rrr3` command).
 _rrr3_root="$(cd "$(dirname "${BASH_SOURCE[0]}")/.." && pwd)"
 # shellcheck disable=SC1091
 . "$_rrr3_root/.venv/bin/activate"

@@ -20,4 +20,4 @@ set +u  # colcon's setup scripts read unset variables
 . scripts/env.sh
 python -c "from rrr3_sim.plant import Plant, PlantConfig; from rrr3_model.params import paper_robot; \
 Plant(paper_robot(), PlantConfig()).warm_up()"
-echo "rrr3: set up in $root (venv .venv, workspace install/)"
+echo "rrr3: set up in $root (venv .venv, workspace install/); in a shell: . scripts/env.sh, then rrr3 paper"
