@@ -26,6 +26,13 @@ from dataclasses import dataclass
 import numpy as np
 from numba import njit
 from rrr3_ros.timebase import wire_time
+from rrr3_sim.disturbances import (
+    CompositeDisturbance,
+    ConstantDisturbance,
+    Disturbance,
+    HarmonicDisturbance,
+    NoDisturbance,
+)
 from rrr3_sim.sensors import CHANNELS
 
 from rrr3_bringup.offline import ScenarioSetup
@@ -34,11 +41,16 @@ from rrr3_model import fast
 
 # Per-run scalars: columns of `scalars` (B, N_SCALARS).
 (_AFC, _D_MEASUREMENT, _D_FILTER_A, _INTEGRAL_LIMIT, _AFC_FILTER_A, _CTRL_LIMIT, _PLANT_LIMIT, _PERIOD, _SUBSTEPS,
- _H, _MARGIN, _DIST_START, _DIST_STOP, _OMEGA, _PHASE, _PAYLOAD_TIME, _CTRL_DT) = range(17)
-N_SCALARS = 17
+ _H, _MARGIN, _PAYLOAD_TIME, _CTRL_DT) = range(13)
+N_SCALARS = 13
+# Disturbance parts (rrr3_sim.disturbances), summed in order: rows of `parts` (B, MAX_PARTS, N_PART).
+(_KIND, _VALUE, _OMEGA, _PHASE, _START, _STOP, _ON_J0) = range(7)  # _ON_J0 + j: 1 where the part acts on joint j
+N_PART = 10
+_CONSTANT, _HARMONIC = 1.0, 2.0  # _KIND; 0: an unused row
+MAX_PARTS = 6
 # Per-run, per-joint values: rows of `joint` (B, N_JOINT, 3).
-_KP, _KI, _KD, _IN, _CONST, _AMP = range(6)
-N_JOINT = 6
+_KP, _KI, _KD, _IN = range(4)
+N_JOINT = 4
 # Sensor spec per channel (CHANNELS order): columns of `sensors` (B, 4, N_SENSOR).
 _NOISE, _BIAS, _RES, _LAG_A, _DELAY = range(5)
 N_SENSOR = 5
@@ -55,18 +67,20 @@ def batchable(setup: ScenarioSetup) -> bool:
 
 
 @njit(cache=True, error_model="numpy", inline="always")
-def _disturbance(t: float, s: np.ndarray, joint: np.ndarray, out: np.ndarray) -> None:
-    """rrr3_sim.disturbances' constant + harmonic parts summed per joint (constant first), inside their window."""
+def _disturbance(t: float, parts: np.ndarray, out: np.ndarray) -> None:
+    """CompositeDisturbance: the parts summed in order, each zero off its joints and outside start <= t < stop."""
     for j in range(3):
         out[j] = 0.0
-    if s[_DIST_START] <= t < s[_DIST_STOP]:
-        arg = s[_OMEGA] * (t - s[_DIST_START]) + s[_PHASE]
+    for i in range(parts.shape[0]):
+        part = parts[i]
+        if part[_KIND] == 0.0 or not part[_START] <= t < part[_STOP]:
+            continue
+        value = part[_VALUE]
+        if part[_KIND] == _HARMONIC:
+            value = part[_VALUE] * math.sin(part[_OMEGA] * (t - part[_START]) + part[_PHASE])
         for j in range(3):
-            c, a = joint[_CONST, j], joint[_AMP, j]
-            if c != 0.0:
-                out[j] = c
-            if a != 0.0:
-                out[j] = out[j] + a * math.sin(arg)
+            if part[_ON_J0 + j] != 0.0:
+                out[j] = out[j] + value
 
 
 @njit(cache=True, error_model="numpy", inline="always")
@@ -92,7 +106,7 @@ def _sense(k: int, true: np.ndarray, spec: np.ndarray, lagged: np.ndarray, line:
 
 
 @njit(cache=True, error_model="numpy")
-def _run(b: int, n: int, s: np.ndarray, joint: np.ndarray, sens: np.ndarray, consts: np.ndarray,
+def _run(b: int, n: int, s: np.ndarray, joint: np.ndarray, parts: np.ndarray, sens: np.ndarray, consts: np.ndarray,
          theta0: np.ndarray, pose0: np.ndarray, sp_q: np.ndarray, sp_qd: np.ndarray, noise: np.ndarray,
          logs: np.ndarray, t_log: np.ndarray, fail: np.ndarray) -> int:
     """Close the loop of run b for n samples; returns the number of samples logged."""
@@ -119,7 +133,7 @@ def _run(b: int, n: int, s: np.ndarray, joint: np.ndarray, sens: np.ndarray, con
         t = k * period  # Plant: steps * control_period, never accumulated
         p = consts[1] if s[_PAYLOAD_TIME] <= t else consts[0]
         # ---- Plant.sample
-        _disturbance(t, s, joint, d)
+        _disturbance(t, parts, d)
         for j in range(3):
             tot[j] = applied[j] + d[j]
         if k == 0:
@@ -172,7 +186,7 @@ def _run(b: int, n: int, s: np.ndarray, joint: np.ndarray, sens: np.ndarray, con
             t0 = (k0 + sub) * h
             p = consts[1] if s[_PAYLOAD_TIME] <= t0 else consts[0]
             for r, dh in enumerate((0.0, 0.5 * h, h)):
-                _disturbance(t0 + dh, s, joint, d)
+                _disturbance(t0 + dh, parts, d)
                 for j in range(3):
                     stage[r, j] = applied[j] + d[j]
             status = fast.rk4_into(p, theta, theta_dot, pose, stage, h, margin, rw, th_n, thd_n, pose_n, meas)
@@ -184,11 +198,11 @@ def _run(b: int, n: int, s: np.ndarray, joint: np.ndarray, sens: np.ndarray, con
 
 
 @njit(cache=True, error_model="numpy")
-def _closed_loop(n: np.ndarray, s: np.ndarray, joint: np.ndarray, sens: np.ndarray, consts: np.ndarray,
-                 theta0: np.ndarray, pose0: np.ndarray, sp_q: np.ndarray, sp_qd: np.ndarray, noise: np.ndarray,
-                 logs: np.ndarray, t_log: np.ndarray, last: np.ndarray, fail: np.ndarray) -> None:
+def _closed_loop(n: np.ndarray, s: np.ndarray, joint: np.ndarray, parts: np.ndarray, sens: np.ndarray,
+                 consts: np.ndarray, theta0: np.ndarray, pose0: np.ndarray, sp_q: np.ndarray, sp_qd: np.ndarray,
+                 noise: np.ndarray, logs: np.ndarray, t_log: np.ndarray, last: np.ndarray, fail: np.ndarray) -> None:
     for b in range(n.shape[0]):
-        last[b] = _run(b, n[b], s[b], joint[b], sens[b], consts[b], theta0[b], pose0[b], sp_q[b], sp_qd[b],
+        last[b] = _run(b, n[b], s[b], joint[b], parts[b], sens[b], consts[b], theta0[b], pose0[b], sp_q[b], sp_qd[b],
                        noise[b], logs, t_log, fail[b])
 
 
@@ -199,6 +213,7 @@ class _Packed:
     n: int
     scalars: np.ndarray
     joint: np.ndarray
+    parts: np.ndarray
     sensors: np.ndarray
     consts: np.ndarray
     theta0: np.ndarray
@@ -232,10 +247,28 @@ def _setpoints(setup: ScenarioSetup, n: int) -> tuple[np.ndarray, ...]:
     return hit[1]
 
 
+def _disturbance_parts(name: str, disturbance: Disturbance) -> np.ndarray:
+    """The disturbance's parts as rows of the kernel's `parts` (a CompositeDisturbance's in its order)."""
+    flat = list(disturbance.parts) if isinstance(disturbance, CompositeDisturbance) else [disturbance]
+    flat = [d for d in flat if not isinstance(d, NoDisturbance)]
+    if len(flat) > MAX_PARTS or not all(isinstance(d, ConstantDisturbance | HarmonicDisturbance) for d in flat):
+        raise ValueError(f"scenario '{name}': disturbance {disturbance.describe()!r} is not one run_batch can take")
+    rows = np.zeros((MAX_PARTS, N_PART))
+    for row, d in zip(rows, flat, strict=False):
+        harmonic = isinstance(d, HarmonicDisturbance)
+        row[[_KIND, _START, _STOP]] = _HARMONIC if harmonic else _CONSTANT, d.start, d.stop
+        if harmonic:
+            row[[_VALUE, _OMEGA, _PHASE]] = d.amplitude, d.omega, d.phase
+        else:
+            row[_VALUE] = d.magnitude
+        row[[_ON_J0 + j for j in d.joints]] = 1.0
+    return rows
+
+
 def _pack(setup: ScenarioSetup, n: int) -> _Packed:
     if not batchable(setup):
         raise ValueError(f"scenario '{setup.scenario.name}': more than one payload change; use run_offline")
-    cfg, ctrl, params = setup.plant.config, setup.controller, setup.plant.params
+    cfg, ctrl = setup.plant.config, setup.controller
     gains = ctrl.gains
     s = np.zeros(N_SCALARS)
     s[_AFC] = 1.0 if ctrl.mode.value == "pid_afc" else 0.0
@@ -248,17 +281,13 @@ def _pack(setup: ScenarioSetup, n: int) -> _Packed:
     s[_PLANT_LIMIT] = cfg.torque_limit
     s[_PERIOD], s[_SUBSTEPS], s[_H] = cfg.control_period, cfg.substeps, cfg.physics_dt
     s[_MARGIN] = cfg.singularity_margin
-    stop = float(params["disturbance.stop"])
-    s[_DIST_START], s[_DIST_STOP] = float(params["disturbance.start"]), math.inf if stop < 0 else stop
-    s[_OMEGA], s[_PHASE] = float(params["disturbance.harmonic_omega"]), float(params["disturbance.harmonic_phase"])
     joint = np.zeros((N_JOINT, 3))
     joint[_KP], joint[_KI], joint[_KD] = (np.broadcast_to(g, 3) for g in (gains.kp, gains.ki, gains.kd))
     joint[_IN] = np.broadcast_to(ctrl.inertia_estimate, 3)
-    joint[_CONST] = params["disturbance.constant"]
-    joint[_AMP] = params["disturbance.harmonic_amplitude"]
+    parts = _disturbance_parts(setup.scenario.name, setup.plant.disturbance)
     specs = setup.plant.sensor_specs
     sensors = np.zeros((4, N_SENSOR))
-    streams = np.random.SeedSequence(int(params["sensors.seed"])).spawn(len(CHANNELS))
+    streams = np.random.SeedSequence(int(setup.plant.params["sensors.seed"])).spawn(len(CHANNELS))
     noise = np.zeros((4, n, 3))
     for c, name in enumerate(CHANNELS):
         spec = specs.get(name)
@@ -275,7 +304,7 @@ def _pack(setup: ScenarioSetup, n: int) -> _Packed:
         consts[1] = fast.robot_constants(robot.with_payload(change.mass, change.inertia))
         s[_PAYLOAD_TIME] = change.time
     plant = setup.plant.make_plant()  # its initial state: IK, then the pose refined by FK, as run_offline starts
-    return _Packed(n, s, joint, sensors, consts, plant.state.theta.copy(), plant.state.pose.copy(),
+    return _Packed(n, s, joint, parts, sensors, consts, plant.state.theta.copy(), plant.state.pose.copy(),
                    _setpoints(setup, n), noise)
 
 
@@ -299,7 +328,8 @@ def run_batch(setups: Sequence[ScenarioSetup], n_samples: int | None = None) -> 
     last = np.zeros(nb, dtype=np.int64)
     fail = np.zeros((nb, 4))
     _closed_loop(np.array([p.n for p in packed], dtype=np.int64), np.stack([p.scalars for p in packed]),
-                 np.stack([p.joint for p in packed]), np.stack([p.sensors for p in packed]),
+                 np.stack([p.joint for p in packed]), np.stack([p.parts for p in packed]),
+                 np.stack([p.sensors for p in packed]),
                  np.stack([p.consts for p in packed]), np.stack([p.theta0 for p in packed]),
                  np.stack([p.pose0 for p in packed]), sp[0], sp[1], noise, logs, t_log, last, fail)
     return [_run_data(su, p, logs[:, b], t_log[b], int(last[b]), fail[b]) for b, (su, p) in

@@ -8,9 +8,10 @@ so the ROS run can be checked against it to 1e-9 rad.
 
 from __future__ import annotations
 
-from collections.abc import Sequence
+from collections.abc import Mapping, Sequence
 from dataclasses import dataclass
 from pathlib import Path
+from typing import Any
 
 import numpy as np
 from rrr3_control.controller import ControllerConfig, JointController, JointMeasurement, JointSetpoint
@@ -47,13 +48,35 @@ class ScenarioSetup:
         return int(np.floor(self.trajectory.duration / dt + 1e-9)) + 1
 
 
+NODES = ("plant_node", "controller_node", "trajectory_node")
+
+
 def load_scenario(scenario: Scenario) -> ScenarioSetup:
     """Validate every node's parameters of a scenario (errors name the file's key) and build the cores."""
-    files = scenario.param_files
-    plant = plant_setup(load_param_files(files, "plant_node"))
-    _, ctrl = controller_config(load_param_files(files, "controller_node"))
-    traj = trajectory_setup(load_param_files(files, "trajectory_node"), plant.robot)
-    period = float(validate_params(TRAJECTORY_PARAMS, load_param_files(files, "trajectory_node"))["publish_period"])
+    return setup_from_params(scenario, {node: load_param_files(scenario.param_files, node) for node in NODES})
+
+
+def _trajectory_key(values: Mapping[str, Any], robot_file: object) -> str:
+    return repr((sorted(values.items()), robot_file))
+
+
+def setup_from_params(scenario: Scenario, params: Mapping[str, Mapping[str, Any]],
+                      trajectories: dict[str, TrajectoryGenerator] | None = None) -> ScenarioSetup:
+    """`load_scenario` from the raw values each node gets ({node: {param: value}}, as read from the files).
+
+    `trajectories`, a dict the caller keeps, reuses the generator of runs with the same trajectory parameters
+    (a study's runs mostly share their path: building and checking it costs more than packing a run).
+    """
+    plant = plant_setup(params.get("plant_node", {}))
+    _, ctrl = controller_config(params.get("controller_node", {}))
+    traj_values = params.get("trajectory_node", {})
+    key = _trajectory_key(traj_values, plant.params["robot_file"])
+    traj = trajectories.get(key) if trajectories is not None else None
+    if traj is None:
+        traj = trajectory_setup(traj_values, plant.robot)
+        if trajectories is not None:
+            trajectories[key] = traj
+    period = float(validate_params(TRAJECTORY_PARAMS, traj_values)["publish_period"])
     if abs(period - plant.config.control_period) > 1e-15:
         raise ValueError(
             f"scenario '{scenario.name}': trajectory_node.publish_period {period} differs from "
@@ -67,6 +90,10 @@ def load_scenario(scenario: Scenario) -> ScenarioSetup:
     return ScenarioSetup(scenario, plant, ctrl, traj)
 
 
+_SAMPLED = ("q", "qd", "effort", "acceleration", "pose", "tau_cmd", "disturbance", "q_star", "q_true", "qd_true",
+            "tau_applied")
+
+
 def run_offline(setup: ScenarioSetup, n_samples: int | None = None) -> RunData:
     """Close the loop for `n_samples` control periods (default: the whole trajectory).
 
@@ -75,34 +102,32 @@ def run_offline(setup: ScenarioSetup, n_samples: int | None = None) -> RunData:
     n = setup.n_samples if n_samples is None else n_samples
     plant = setup.plant.make_plant()
     ctrl = JointController(setup.controller)
-    traj = setup.trajectory
-    log = {k: np.full((n, 3), np.nan) for k in (
-        "q_des", "qd_des", "q", "qd", "effort", "acceleration", "pose_des", "pose", "tau_cmd",
-        "disturbance", "q_star", "q_true", "qd_true", "tau_applied")}
-    t = np.full(n, np.nan)
-    status, message, last = "completed", "", n
+    period = setup.plant.config.control_period
     # Setpoints for every sample in one vectorised call, at the times trajectory_node reads from the
     # /clock stamps (t_k = k * period, through the nanosecond wire format).
-    period = setup.plant.config.control_period
-    sps = traj.sample_many(np.array([wire_time(k * period) for k in range(n)]))
+    sps = setup.trajectory.sample_many(np.array([wire_time(k * period) for k in range(n)]))
+    # Rows as references, stacked once at the end: every array logged is fresh per sample.
+    rows: list[tuple[np.ndarray, ...]] = []
+    t: list[float] = []
+    status, message = "completed", ""
     for k in range(n):
         s = plant.sample()
-        sp = JointSetpoint(sps.q[k], sps.qd[k], sps.qdd[k])
-        out = ctrl.step(sp, JointMeasurement(s.position, s.velocity, s.effort, s.acceleration))
-        t[k] = s.t
-        row = {"q_des": sps.q[k], "qd_des": sps.qd[k], "q": s.position, "qd": s.velocity, "effort": s.effort,
-               "acceleration": s.acceleration, "pose_des": sps.pose[k], "pose": s.pose, "tau_cmd": out.tau_cmd,
-               "disturbance": s.disturbance, "q_star": out.q_star, "q_true": s.true_position,
-               "qd_true": s.true_velocity, "tau_applied": plant.saturate(out.tau_cmd)}
-        for key, v in row.items():
-            log[key][k] = v
+        out = ctrl.step(JointSetpoint(sps.q[k], sps.qd[k], sps.qdd[k]),
+                        JointMeasurement(s.position, s.velocity, s.effort, s.acceleration))
+        t.append(s.t)
         try:
             plant.step(out.tau_cmd)
         except SingularityError as exc:
-            status, message, last = "singular", str(exc), k + 1
+            status, message = "singular", str(exc)
+        # plant.applied: the command as saturated and held over [t_k, t_k+1), set before integrating
+        rows.append((s.position, s.velocity, s.effort, s.acceleration, s.pose, out.tau_cmd, s.disturbance,
+                     out.q_star, s.true_position, s.true_velocity, plant.applied))
+        if status != "completed":
             break
-    return RunData(name=setup.scenario.name, t=t[:last], status=status, message=message,
-                   **{k: v[:last] for k, v in log.items()})
+    last = len(t)
+    logged = {key: np.array(col).reshape(last, 3) for key, col in zip(_SAMPLED, zip(*rows, strict=True), strict=True)}
+    return RunData(name=setup.scenario.name, t=np.array(t), status=status, message=message,
+                   q_des=sps.q[:last].copy(), qd_des=sps.qd[:last].copy(), pose_des=sps.pose[:last].copy(), **logged)
 
 
 def run_scenarios(scenarios: Sequence[Scenario]) -> list[RunData]:

@@ -446,6 +446,18 @@ def forward_dynamics_kernel(p: np.ndarray, theta: np.ndarray, theta_dot: np.ndar
     return OK, -1
 
 
+@_jit
+def forward_dynamics_state_kernel(p: np.ndarray, theta: np.ndarray, theta_dot: np.ndarray, tau: np.ndarray,
+                                  pose: np.ndarray) -> tuple[int, np.ndarray]:
+    """(status, thetaddot) of one state, arrays (3,): `forward_dynamics_kernel` without the batch's reshaping."""
+    out = np.empty(3)
+    for j in range(3):
+        if not (math.isfinite(theta[j]) and math.isfinite(theta_dot[j]) and math.isfinite(tau[j])
+                and math.isfinite(pose[j])):
+            return BAD_STATE, out
+    return _forward_dynamics(p, theta, theta_dot, tau, pose, out, _workspace()), out
+
+
 @_jit_inline
 def _det3(m: np.ndarray) -> float:
     return (m[0, 0] * (m[1, 1] * m[2, 2] - m[1, 2] * m[2, 1]) - m[0, 1] * (m[1, 0] * m[2, 2] - m[1, 2] * m[2, 0])
@@ -629,6 +641,16 @@ def rk4_step(robot: RobotParams, t: float, theta: np.ndarray, theta_dot: np.ndar
     if status == BAD_TORQUE:
         raise ValueError(f"'tau' contains NaN or infinite values: {tau!r}")
     raise integration_error(status, t, dt, par, ser, margin)
+
+
+def forward_dynamics_state(robot: RobotParams, theta: np.ndarray, theta_dot: np.ndarray, tau: np.ndarray,
+                           pose: np.ndarray) -> np.ndarray:
+    """thetaddot (3,) of one state given as float64 arrays (3,), as `forward_dynamics` computes it, for the plant's
+    accelerometer every sample (the general wrapper's broadcasting costs more than the kernel)."""
+    status, out = forward_dynamics_state_kernel(robot_constants(robot), theta, theta_dot, tau, pose)
+    if status == OK:
+        return out
+    return forward_dynamics(robot, theta, theta_dot, tau, pose)  # raises the general path's error
 
 
 def forward_dynamics(robot: RobotParams, theta: np.ndarray, theta_dot: np.ndarray, tau: np.ndarray,

@@ -59,6 +59,12 @@ def _fast() -> ModuleType:
     return fast
 
 
+def check_margin(margin: float) -> None:
+    """The singularity margin of `rk4_step`: in [0, 1) (a measure is 0 at a singularity, 1 at best)."""
+    if not (0.0 <= margin < 1.0):
+        raise ValueError(f"'margin' must lie in [0, 1), got {margin!r}")
+
+
 @dataclass(frozen=True)
 class State:
     t: float
@@ -85,8 +91,7 @@ def rk4_step(robot: RobotParams, s: State, tau: TorqueInput, dt: float,
     """
     if not (math.isfinite(dt) and dt > 0.0):
         raise ValueError(f"'dt' must be a finite time step > 0 s, got {dt!r}")
-    if not (0.0 <= margin < 1.0):
-        raise ValueError(f"'margin' must lie in [0, 1), got {margin!r}")
+    check_margin(margin)
     if resolve_backend(backend) == "numba":
         fast = _fast()
         theta, theta_dot, pose = fast.rk4_step(
