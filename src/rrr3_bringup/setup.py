@@ -26,6 +26,7 @@ setup(
     license="Apache-2.0",
     entry_points={
         "console_scripts": [
+            "loop_container = rrr3_bringup.entry:loop_container",
         ],
     },
 )

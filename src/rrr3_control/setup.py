@@ -24,7 +24,7 @@ setup(
     license="Apache-2.0",
     entry_points={
         "console_scripts": [
-            'controller_node = rrr3_control.controller_node:main'
+            'controller_node = rrr3_control.entry:controller_node'
         ],
     },
 )

@@ -24,7 +24,7 @@ setup(
     license="Apache-2.0",
     entry_points={
         "console_scripts": [
-            'plant_node = rrr3_sim.plant_node:main'
+            'plant_node = rrr3_sim.entry:plant_node'
         ],
     },
 )

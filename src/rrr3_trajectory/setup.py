@@ -24,7 +24,7 @@ setup(
     license="Apache-2.0",
     entry_points={
         "console_scripts": [
-            'trajectory_node = rrr3_trajectory.trajectory_node:main'
+            'trajectory_node = rrr3_trajectory.entry:trajectory_node'
         ],
     },
 )

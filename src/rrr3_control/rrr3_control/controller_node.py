@@ -1,19 +1,17 @@
-"""controller_node: PID or PID+AFC at a fixed rate from sensed signals only, as a ROS 2 node.
+"""controller_node: PID or PID+AFC from sensed signals only, answering every sample, as a ROS 2 node.
 
 Subscribes to `joint_states` (angle, velocity, effort = sensed actuator torque), `joint_accelerations`
 (accelerometer) and `joint_setpoint` (trajectory_msgs/JointTrajectory, one point); publishes
-`joint_commands` (sensor_msgs/JointState, effort), `afc_estimate` (JointState effort = Q*) and loop
-diagnostics on `/diagnostics` (10 Hz: achieved period, compute time, sensor-to-command latency,
-missed deadlines).
+`joint_commands` (sensor_msgs/JointState effort, stamped with the sample it answers), `afc_estimate`
+(JointState effort = Q*, to listeners only) and `/diagnostics` at 10 Hz.
 
-lockstep: one command per sensor sample, computed when the JointState, the acceleration and the
-setpoint with that sample's stamp have all arrived (driven by messages, never by a sim-time timer).
-realtime: a wall-clock timer at `control_period` computes from the newest complete sensor sample and the
-newest setpoint (newest-only subscriptions, so no backlog adds latency); a tick with no new sample since
-the last command sends nothing (the plant holds the last command) and is counted as skipped. The
-controller's and the plant's 1 kHz timers are not synchronised, as on hardware without a shared bus
-clock, so they beat: some samples are never answered (the skipped ticks count them).
-If sensor data are older than `stale_timeout` (wall time) the node stops commanding and says so.
+Both timing modes answer each sample as soon as its joint state, acceleration and setpoint are there, like
+a controller synchronised to its fieldbus (rrr3_ros.loop_protocol.SampleMatcher): lockstep answers the
+samples in order with the setpoint of their own stamp and answers a resent sample again with the same
+command; realtime answers the newest complete sample with the setpoint in force. Input that the loop
+cannot have produced (a second publisher on an input topic, a stamp outside the plausible window, two
+different messages for one stamp) is refused and counted. In realtime, sensor data older than
+`stale_timeout` are reported (the node answers samples, so it has nothing to send without them).
 """
 
 from __future__ import annotations
@@ -21,62 +19,81 @@ from __future__ import annotations
 import json
 import sys
 import time
+from collections.abc import Callable
 from pathlib import Path
 from typing import Any
 
 import numpy as np
 from diagnostic_msgs.msg import DiagnosticArray, DiagnosticStatus, KeyValue
 from rclpy.clock import Clock, ClockType
-from rrr3_ros.messages import from_stamp, joint_state, vector
+from rclpy.event_handler import PublisherEventCallbacks, SubscriptionEventCallbacks
+from rrr3_ros.loop_protocol import InputLedger, PublisherGuard, SampleMatcher, Verdict
+from rrr3_ros.messages import JointOrder, JointStateOut, stamp_ns
 from rrr3_ros.node_main import RunnableNode, run_node
 from rrr3_ros.params import declare_params, on_param_change
 from rrr3_ros.qos import data_qos
+from rrr3_ros.timebase import seconds_to_ns
 from sensor_msgs.msg import JointState
-from trajectory_msgs.msg import JointTrajectory, JointTrajectoryPoint
+from trajectory_msgs.msg import JointTrajectory
 
 from rrr3_control.controller import JointController, JointMeasurement, JointSetpoint, Mode
 from rrr3_control.controller_params import CONTROLLER_PARAMS, config_from_params
 from rrr3_control.loop_stats import LoopStats
 
-_KEEP = 64  # buffered samples/setpoints per stamp in lockstep
+Values = tuple[tuple[float, ...], ...]  # one message's joint-ordered arrays
+INPUTS = ("/joint_states", "/joint_accelerations", "/joint_setpoint")
+KEEP_ANSWERS = 8  # answers kept for resends of recent samples
 
 
 class ControllerNode(RunnableNode):
-    def __init__(self) -> None:
-        super().__init__("controller_node")
+    def __init__(self, **kwargs: object) -> None:
+        super().__init__("controller_node", **kwargs)
         self.params = declare_params(self, CONTROLLER_PARAMS)
         self.ctrl = JointController(config_from_params(self.params))
         on_param_change(self, CONTROLLER_PARAMS, self.apply_params)
-        self.names = list(self.params["joint_names"])  # type: ignore[arg-type]
+        self.names = list(self.params["joint_names"])
+        self.order = JointOrder(self.names)
         self.lockstep = self.params["timing_mode"] == "lockstep"
-        self.period = float(self.params["control_period"])  # type: ignore[arg-type]
-        self.stale_timeout = float(self.params["stale_timeout"])  # type: ignore[arg-type]
+        self.period = float(self.params["control_period"])
+        self.stale_timeout = float(self.params["stale_timeout"])
         self.stats_file = str(self.params["stats_file"])
-        self.min_subscribers = int(self.params["min_subscribers"])  # type: ignore[arg-type]
-        q = data_qos()
+        self.min_subscribers = int(self.params["min_subscribers"])
+        self.ledger = InputLedger()
+        self.matcher: SampleMatcher[Values] = SampleMatcher(seconds_to_ns(self.period), self.lockstep, _same)
+        self.input_guards = {t: PublisherGuard(t, self.ledger) for t in INPUTS}
         # realtime: only the newest sample matters (a backlog would add latency); lockstep: every one.
+        q = data_qos()
         qs = q if self.lockstep else data_qos(1)
-        self.create_subscription(JointState, "joint_states", self.on_joint_state, qs)
-        self.create_subscription(JointTrajectory, "joint_accelerations", self.on_acceleration, qs)
-        self.create_subscription(JointTrajectory, "joint_setpoint", self.on_setpoint, qs)
-        self.pub_cmd = self.create_publisher(JointState, "joint_commands", q)
-        self.pub_afc = self.create_publisher(JointState, "afc_estimate", q)
-        self.pub_diag = self.create_publisher(DiagnosticArray, "/diagnostics", q)
-        self.published = {"joint_commands": 0, "afc_estimate": 0, "/diagnostics": 0}
-        self.js: dict[int, tuple[np.ndarray, np.ndarray, np.ndarray, float]] = {}
-        self.acc: dict[int, np.ndarray] = {}
-        self.sp: dict[int, JointSetpoint] = {}
-        self.last_done = -1
+        events = SubscriptionEventCallbacks(matched=lambda _i: self.check_graph())
+        for msg_type, topic, handler in ((JointState, "joint_states", self.on_joint_state),
+                                         (JointTrajectory, "joint_accelerations", self.on_acceleration),
+                                         (JointTrajectory, "joint_setpoint", self.on_setpoint)):
+            self.create_subscription(msg_type, topic, handler, qs, event_callbacks=events)
+        self.readers = {"joint_commands": 0, "afc_estimate": 0, "diagnostics": 0}
+        self.pub_cmd = self._publisher(JointState, "joint_commands")
+        self.pub_afc = self._publisher(JointState, "afc_estimate")
+        self.pub_diag = self._publisher(DiagnosticArray, "/diagnostics")
+        self.out_cmd = JointStateOut(self.names, ("effort",))
+        self.out_afc = JointStateOut(self.names, ("effort",))
+        self.published = {"/joint_commands": 0, "/afc_estimate": 0, "/diagnostics": 0}
+        self.answers: dict[int, tuple[np.ndarray, np.ndarray]] = {}  # stamp -> (tau_cmd, Q*)
+        self.resent = 0
         self.last_sensor_wall: float | None = None
-        self.rejected = 0
         self.stale = False
         self.stats = LoopStats(self.period)
-        wall = Clock(clock_type=ClockType.STEADY_TIME)
-        if not self.lockstep:
-            self.create_timer(self.period, self.realtime_tick, clock=wall)
-        self.create_timer(0.1, self.watchdog, clock=wall)
+        self.create_timer(0.1, self.watchdog, clock=Clock(clock_type=ClockType.STEADY_TIME))
         self.get_logger().info(f"controller {self.ctrl.mode.value}, {self.params['timing_mode']}, "
                                f"period {self.period} s")
+
+    def _publisher(self, msg_type: type, topic: str) -> Any:
+        """A publisher whose reader count is kept up to date by its match events (no graph query per tick)."""
+        key = topic.lstrip("/")
+
+        def matched(info: Any) -> None:
+            self.readers[key] = info.current_count
+
+        events = PublisherEventCallbacks(matched=matched)
+        return self.create_publisher(msg_type, topic, data_qos(), event_callbacks=events)
 
     # --- parameters at run time -----------------------------------------------------------
     def apply_params(self, changed: dict[str, Any]) -> None:
@@ -92,135 +109,135 @@ class ControllerNode(RunnableNode):
         self.get_logger().info(f"parameters changed: {changed}")
 
     # --- inputs ---------------------------------------------------------------------------
-    def reject(self, what: str, why: str) -> None:
-        self.rejected += 1
-        self.get_logger().warning(f"rejected {what} #{self.rejected}: {why}", throttle_duration_sec=1.0)
+    def check_graph(self) -> None:
+        for topic, guard in self.input_guards.items():
+            names = [f"{i.node_namespace.rstrip('/')}/{i.node_name}" for i in self.get_publishers_info_by_topic(topic)]
+            if guard.update(names):
+                (self.get_logger().error if guard.foreign else self.get_logger().info)(
+                    guard.describe() if guard.foreign else f"{topic}: one publisher again, input accepted")
 
-    def ordered(self, names: list[str], values: Any, what: str) -> np.ndarray:
-        if sorted(names) != sorted(self.names) or len(set(names)) != len(names):
-            raise ValueError(f"{what} names {names}, expected {self.names}")
-        v = vector(values, len(names), what)
-        return v[[names.index(n) for n in self.names]]
+    def _input(self, topic: str, msg: Any, parse: Callable[[Any], Values],
+               add: Callable[[int, Values, int | None], Verdict]) -> None:
+        """The one boundary of every input: parse and check, refuse what the loop cannot have sent."""
+        try:
+            values = parse(msg)
+        except ValueError as exc:
+            self._refuse(topic, "malformed", str(exc))
+            return
+        guard = self.input_guards[topic]
+        if guard.foreign:
+            self._refuse(topic, "foreign publisher", guard.describe())
+            return
+        stamp = stamp_ns(msg)
+        verdict = add(stamp, values, None if self.lockstep else self.get_clock().now().nanoseconds)
+        self.ledger.note(topic, verdict)
+        if verdict.foreign:
+            self.get_logger().warning(f"refused {topic} stamped {stamp} ns: {verdict.value}", throttle_duration_sec=1.0)
+        elif verdict is Verdict.RESEND:
+            self.answer_again(stamp)
+        elif verdict is Verdict.ACCEPTED:
+            self.answer_ready()
+
+    def _refuse(self, topic: str, reason: str, detail: str) -> None:
+        n = self.ledger.refuse(topic, reason)
+        self.get_logger().warning(f"refused {topic} #{n} ({reason}): {detail}", throttle_duration_sec=1.0)
 
     def on_joint_state(self, msg: JointState) -> None:
-        try:
-            names = list(msg.name)
-            q = self.ordered(names, msg.position, "joint_states.position")
-            qd = self.ordered(names, msg.velocity, "joint_states.velocity")
-            tau = self.ordered(names, msg.effort, "joint_states.effort")
-        except ValueError as exc:
-            self.reject("joint state", str(exc))
-            return
-        stamp = from_stamp(msg.header.stamp)
-        self.js[stamp] = (q, qd, tau, time.monotonic())
-        self.sensor_arrived()
-        self.try_compute(stamp)
-
-    @staticmethod
-    def only_point(msg: JointTrajectory, what: str) -> JointTrajectoryPoint:
-        """The one point of a streamed sample (accelerometer reading or setpoint)."""
-        if len(msg.points) != 1:
-            raise ValueError(f"{what} must carry one point, got {len(msg.points)}")
-        return msg.points[0]
-
-    def on_acceleration(self, msg: JointTrajectory) -> None:
-        try:
-            pt = self.only_point(msg, "joint_accelerations")
-            qdd = self.ordered(list(msg.joint_names), pt.accelerations, "joint_accelerations")
-        except ValueError as exc:
-            self.reject("acceleration", str(exc))
-            return
-        stamp = from_stamp(msg.header.stamp)
-        self.acc[stamp] = qdd
-        self.try_compute(stamp)
-
-    def on_setpoint(self, msg: JointTrajectory) -> None:
-        try:
-            names, pt = list(msg.joint_names), self.only_point(msg, "joint_setpoint")
-            sp = JointSetpoint(self.ordered(names, pt.positions, "setpoint positions"),
-                               self.ordered(names, pt.velocities, "setpoint velocities"),
-                               self.ordered(names, pt.accelerations, "setpoint accelerations"))
-        except ValueError as exc:
-            self.reject("setpoint", str(exc))
-            return
-        stamp = from_stamp(msg.header.stamp)
-        self.sp[stamp] = sp
-        self.try_compute(stamp)
-
-    def sensor_arrived(self) -> None:
         self.last_sensor_wall = time.monotonic()
         if self.stale:
             self.stale = False
-            self.get_logger().info("sensor data fresh again: commanding")
+            self.get_logger().info("sensor data fresh again")
+        self._input("/joint_states", msg, self._parse_state, self.matcher.add_state)
+
+    def on_acceleration(self, msg: JointTrajectory) -> None:
+        self._input("/joint_accelerations", msg, self._parse_acceleration, self.matcher.add_acceleration)
+
+    def on_setpoint(self, msg: JointTrajectory) -> None:
+        self._input("/joint_setpoint", msg, self._parse_setpoint, self.matcher.add_setpoint)
+
+    def _parse_state(self, msg: JointState) -> Values:
+        o, order = self.order, self.order.order(msg.name)
+        return (o.values(msg.position, order, "joint_states.position"),
+                o.values(msg.velocity, order, "joint_states.velocity"),
+                o.values(msg.effort, order, "joint_states.effort"))
+
+    def _parse_acceleration(self, msg: JointTrajectory) -> Values:
+        pt = _only_point(msg, "joint_accelerations")
+        return (self.order.values(pt.accelerations, self.order.order(msg.joint_names), "joint_accelerations"),)
+
+    def _parse_setpoint(self, msg: JointTrajectory) -> Values:
+        pt = _only_point(msg, "joint_setpoint")
+        o, order = self.order, self.order.order(msg.joint_names)
+        return (o.values(pt.positions, order, "joint_setpoint.positions"),
+                o.values(pt.velocities, order, "joint_setpoint.velocities"),
+                o.values(pt.accelerations, order, "joint_setpoint.accelerations"))
 
     # --- control --------------------------------------------------------------------------
-    def try_compute(self, stamp: int) -> None:
-        """Lockstep: answer sample `stamp` once its JointState, acceleration and setpoint have arrived."""
-        if not self.lockstep or self.pub_cmd.get_subscription_count() < self.min_subscribers:
+    def answer_ready(self) -> None:
+        """Answer the sample the matcher has complete, once joint_commands has its readers."""
+        if self.readers["joint_commands"] < self.min_subscribers:
             return  # not wired yet: the plant resends its first sample until it is answered
-        if stamp > self.last_done and stamp in self.js and stamp in self.acc:
-            sp = self.sp.get(stamp)
-            if sp is not None:
-                self.compute(stamp, sp)
-                self.last_done = stamp
-                for buf in (self.js, self.acc):
-                    for k in [k for k in buf if k <= stamp]:
-                        del buf[k]
-                for k in [k for k in self.sp if k <= stamp]:
-                    del self.sp[k]
-        for buf in (self.js, self.acc, self.sp):
-            while len(buf) > _KEEP:
-                del buf[min(buf)]
-
-    def realtime_tick(self) -> None:
-        self.stats.tick(time.monotonic())
-        complete = [k for k in self.js if k in self.acc and k > self.last_done]
-        if self.stale or not complete or not self.sp:
-            self.stats.skip()
+        stamp = self.matcher.ready()
+        if stamp is None:
             return
-        stamp = max(complete)
-        self.compute(stamp, self.sp[max(self.sp)])
-        self.last_done = stamp
-        self.js = {k: v for k, v in self.js.items() if k > stamp}
-        self.acc = {k: v for k, v in self.acc.items() if k > stamp}
-        self.sp = {max(self.sp): self.sp[max(self.sp)]}
-
-    def compute(self, stamp: int, sp: JointSetpoint) -> None:
         t0 = time.perf_counter()
-        q, qd, tau, received = self.js[stamp]
-        out = self.ctrl.step(sp, JointMeasurement(q, qd, tau, self.acc[stamp]))
-        self.pub_cmd.publish(joint_state(stamp, self.names, effort=out.tau_cmd))
-        self.published["joint_commands"] += 1
-        if self.pub_afc.get_subscription_count():  # analysis only: sent when someone listens
-            self.pub_afc.publish(joint_state(stamp, self.names, effort=out.q_star))
-            self.published["afc_estimate"] += 1
-        done = time.monotonic()
-        now_ns = self.get_clock().now().nanoseconds
-        latency = done - received if self.lockstep else (now_ns - stamp) * 1e-9
-        if self.lockstep:
-            self.stats.tick(done)  # realtime: the timer ticks are the loop's iterations
+        (q, qd, tau), (qdd,), (q_des, qd_des, qdd_des) = self.matcher.take(stamp)
+        out = self.ctrl.step(JointSetpoint(np.array(q_des), np.array(qd_des), np.array(qdd_des)),
+                             JointMeasurement(np.array(q), np.array(qd), np.array(tau), np.array(qdd)))
+        self.answers[stamp] = (out.tau_cmd, out.q_star)
+        if len(self.answers) > KEEP_ANSWERS:
+            del self.answers[min(self.answers)]
+        self.publish_answer(stamp)
+        self.stats.tick(time.monotonic())
+        latency = 0.0 if self.lockstep else (self.get_clock().now().nanoseconds - stamp) * 1e-9
         self.stats.record(time.perf_counter() - t0, latency)
+
+    def answer_again(self, stamp: int) -> None:
+        """A resent sample (its answer was lost): the same command again, computed once."""
+        if stamp in self.answers:
+            self.resent += 1
+            self.publish_answer(stamp)
+
+    def publish_answer(self, stamp: int) -> None:
+        tau_cmd, q_star = self.answers[stamp]
+        self.pub_cmd.publish(self.out_cmd.fill(stamp, tau_cmd))
+        self.published["/joint_commands"] += 1
+        if self.readers["afc_estimate"]:  # analysis only: sent when someone listens
+            self.pub_afc.publish(self.out_afc.fill(stamp, q_star))
+            self.published["/afc_estimate"] += 1
 
     # --- supervision ----------------------------------------------------------------------
     def watchdog(self) -> None:
         now = time.monotonic()
-        if (self.last_sensor_wall is not None and not self.stale
+        if (not self.lockstep and self.last_sensor_wall is not None and not self.stale
                 and now - self.last_sensor_wall > self.stale_timeout):
             self.stale = True
-            self.get_logger().error(
-                f"sensor data stale: nothing on joint_states for {now - self.last_sensor_wall:.3f} s "
-                f"(stale_timeout {self.stale_timeout} s): no commands until it returns")
+            self.get_logger().error(f"sensor data stale: nothing on joint_states for "
+                                    f"{now - self.last_sensor_wall:.3f} s (stale_timeout {self.stale_timeout} s)")
         self.publish_diagnostics()
 
+    def loop_values(self, window: bool) -> dict[str, object]:
+        """What means something in this timing mode: lockstep answers and compute time; realtime also the
+        answer rate, the sensor-to-command latency and missed periods."""
+        w = self.stats.window() if window else self.stats.total()
+        values: dict[str, object] = {"timing_mode": "lockstep" if self.lockstep else "realtime",
+                                     "answers": w["ticks"], "compute_mean_s": w["compute_mean_s"],
+                                     "compute_max_s": w["compute_max_s"], "resent_answers": self.resent,
+                                     "refused_input": sum(self.ledger.refused.values())}
+        if not self.lockstep:
+            values |= {k: w[k] for k in ("period_p50_s", "period_p99_s", "period_max_s", "missed_deadlines",
+                                         "latency_p50_s", "latency_p99_s", "latency_max_s")}
+        return values
+
     def publish_diagnostics(self) -> None:
-        if self.pub_diag.get_subscription_count() == 0:
+        if not self.readers["diagnostics"]:
             return  # nobody listens yet (a recorder still discovering us): nothing is published, or lost
-        w = self.stats.window()
-        level = DiagnosticStatus.ERROR if self.stale else DiagnosticStatus.OK
-        st = DiagnosticStatus(level=level, name="controller_node: loop", hardware_id="rrr3_control",
-                              message=("STALE sensor data" if self.stale else "running") + f", {self.ctrl.mode.value}")
-        st.values = [KeyValue(key=k, value=f"{v:.9g}" if isinstance(v, float) else str(v)) for k, v in w.items()]
-        st.values.append(KeyValue(key="rejected", value=str(self.rejected)))
+        foreign = [g.describe() for g in self.input_guards.values() if g.foreign]
+        level = DiagnosticStatus.ERROR if self.stale else (DiagnosticStatus.WARN if foreign else DiagnosticStatus.OK)
+        text = "; ".join([("STALE sensor data" if self.stale else "running") + f", {self.ctrl.mode.value}", *foreign])
+        st = DiagnosticStatus(level=level, name="controller_node: loop", hardware_id="rrr3_control", message=text)
+        st.values = [KeyValue(key=k, value=f"{v:.9g}" if isinstance(v, float) else str(v))
+                     for k, v in self.loop_values(window=True).items()]
         msg = DiagnosticArray(status=[st])
         msg.header.stamp = self.get_clock().now().to_msg()
         self.pub_diag.publish(msg)
@@ -228,10 +245,22 @@ class ControllerNode(RunnableNode):
 
     def on_shutdown(self) -> None:
         summary = {"node": "controller_node", "mode": self.ctrl.mode.value, "stale": self.stale,
-                   "rejected": self.rejected, "loop": self.stats.total(), "published": self.published}
+                   "loop": self.stats.total(), **self.loop_values(window=False), "ledger": self.ledger.summary(),
+                   "published": self.published}
         self.get_logger().info(f"exit: {json.dumps(summary)}")
         if self.stats_file:
             Path(self.stats_file).write_text(json.dumps(summary, indent=2))
+
+
+def _only_point(msg: JointTrajectory, what: str) -> Any:
+    """The one point of a streamed sample (accelerometer reading or setpoint)."""
+    if len(msg.points) != 1:
+        raise ValueError(f"{what} must carry one point, got {len(msg.points)}")
+    return msg.points[0]
+
+
+def _same(a: Values, b: Values) -> bool:
+    return a == b
 
 
 def main(args: list[str] | None = None) -> None:

@@ -24,19 +24,53 @@ def from_stamp(stamp: Time) -> int:
     return int(stamp.sec) * 1_000_000_000 + int(stamp.nanosec)
 
 
-def vector(values: Sequence[float], n: int, what: str) -> np.ndarray:
-    """A finite float vector of length n from a message field (a copy), else ValueError naming the field."""
-    a = np.array(values, dtype=float)  # np.asarray would alias the message's array.array buffer
-    if a.shape != (n,):
-        raise ValueError(f"{what} has {a.size} values, expected {n}")
-    if not np.isfinite(a).all():  # the method skips np.all's dispatch: 1.5 us of 3.8 per call
-        raise ValueError(f"{what} contains NaN or infinite values")
-    return a
+class JointOrder:
+    """The node's joint order; maps an incoming message's joint names and values onto it.
+
+    The boundary check of every joint-indexed message: names (a permutation of the node's joints),
+    array sizes and finiteness are checked here once, before any other work, so a wrong or oversized
+    message costs no more than its length comparison. Values come back as a tuple of floats in the
+    node's order (hashable and cheap to compare for duplicates).
+    """
+
+    def __init__(self, names: Sequence[str]) -> None:
+        self.names = list(names)
+        self.n = len(self.names)
+        self._orders: dict[tuple[str, ...], tuple[int, ...]] = {}
+
+    def order(self, names: Sequence[str]) -> tuple[int, ...] | None:
+        """None when `names` is the node's order, else the index of each node joint in `names`."""
+        if names == self.names:
+            return None
+        key = tuple(names)
+        found = self._orders.get(key)
+        if found is None:
+            if len(key) != self.n or sorted(key) != sorted(self.names):
+                raise ValueError(f"joint names {list(key)[:8]}{'...' if len(key) > 8 else ''} are not {self.names}")
+            found = tuple(key.index(n) for n in self.names)
+            if len(self._orders) < 64:  # a flood of permutations must not grow this without bound
+                self._orders[key] = found
+        return found
+
+    def values(self, values: Sequence[float], order: tuple[int, ...] | None, what: str) -> tuple[float, ...]:
+        """`values` (a message's float64[] field) in the node's order; ValueError naming `what`."""
+        if len(values) != self.n:
+            raise ValueError(f"{what} has {len(values)} values for {self.n} joints")
+        out = tuple(values) if order is None else tuple(values[i] for i in order)
+        if not math.isfinite(sum(out)):  # NaN, inf, or values so large that their sum overflows
+            raise ValueError(f"{what} is not finite: {list(out)}")
+        return out
 
 
 def _floats(values: Sequence[float] | np.ndarray) -> list[float]:
     """Python floats for a float64[] field; ndarray.tolist() is one C call, the same doubles as float(v)."""
     return np.asarray(values, dtype=float).tolist()
+
+
+def stamp_ns(msg: JointState | JointTrajectory | PoseStamped) -> int:
+    """A message's header stamp in integer nanoseconds."""
+    stamp = msg.header.stamp
+    return stamp.sec * 1_000_000_000 + stamp.nanosec
 
 
 def _stamp(msg: JointState | JointTrajectory | PoseStamped, ns: int) -> None:
@@ -74,6 +108,63 @@ def joint_point(ns: int, names: Sequence[str], positions: np.ndarray | None = No
         pt.accelerations = _floats(accelerations)
     msg.points = [pt]
     return msg
+
+
+class JointStateOut:
+    """A JointState built once for fixed joints and fields; `publish` updates stamp and values in place.
+
+    The float64[] fields stay the same array.array objects, written through numpy views: no message
+    or list is built per sample (the hot path of a loop at several kHz).
+    """
+
+    def __init__(self, names: Sequence[str], fields: Sequence[str] = ("position", "velocity", "effort")) -> None:
+        self.msg = JointState()
+        self.msg.name = list(names)
+        for f in fields:
+            setattr(self.msg, f, [0.0] * len(names))
+        self.views = [np.frombuffer(getattr(self.msg, f), dtype=np.float64) for f in fields]
+
+    def fill(self, ns: int, *values: np.ndarray | Sequence[float]) -> JointState:
+        """The message stamped `ns` with one value array per field, in the order of `fields`."""
+        _stamp(self.msg, ns)
+        for view, v in zip(self.views, values, strict=True):
+            view[:] = v
+        return self.msg
+
+
+class JointPointOut:
+    """A one-point JointTrajectory built once (setpoints, accelerometer); `fill` updates it in place."""
+
+    def __init__(self, names: Sequence[str], fields: Sequence[str]) -> None:
+        self.msg = JointTrajectory()
+        self.msg.joint_names = list(names)
+        point = JointTrajectoryPoint()
+        for f in fields:
+            setattr(point, f, [0.0] * len(names))
+        self.msg.points = [point]
+        self.views = [np.frombuffer(getattr(point, f), dtype=np.float64) for f in fields]
+
+    def fill(self, ns: int, *values: np.ndarray | Sequence[float]) -> JointTrajectory:
+        _stamp(self.msg, ns)
+        for view, v in zip(self.views, values, strict=True):
+            view[:] = v
+        return self.msg
+
+
+class PoseOut:
+    """A PoseStamped in `frame` built once; `fill` writes a planar pose (x, y, rotation phi about z)."""
+
+    def __init__(self, frame: str = WORLD_FRAME) -> None:
+        self.msg = PoseStamped()
+        self.msg.header.frame_id = frame
+
+    def fill(self, ns: int, pose: np.ndarray | Sequence[float]) -> PoseStamped:
+        _stamp(self.msg, ns)
+        x, y, phi = (float(v) for v in pose)
+        p, o = self.msg.pose.position, self.msg.pose.orientation
+        p.x, p.y = x, y
+        o.z, o.w = math.sin(0.5 * phi), math.cos(0.5 * phi)
+        return self.msg
 
 
 def pose_stamped(ns: int, pose: np.ndarray, frame: str = WORLD_FRAME) -> PoseStamped:

@@ -1,37 +1,42 @@
-"""Run one rclpy node as a process: clean exit on one SIGINT/SIGTERM, clear start-up errors.
+"""Run rclpy nodes as a process: one node (``run_node``) or several composed under one executor
+(``run_nodes``, as a ROS 2 component container does); clean exit on one SIGINT/SIGTERM, clear start-up
+errors, and absolute deadlines for a node that keeps a hardware clock.
 
-Every rrr3 node's ``main()`` is ``sys.exit(run_node(MyNode))``. The contract:
+The contract:
 
-* One SIGINT or SIGTERM ends the process with status 0, in 0.16-0.22 s measured plus the
-  node's ``on_shutdown()``: the executor is driven by ``spin_once`` with a short timeout, so the
-  Python-level handler runs even when no ROS work arrives (rclpy's own handlers are disabled;
-  with them a background process often stayed blocked in the wait).
-* An exception while constructing the node (bad parameter, missing file) prints one line
+* One SIGINT or SIGTERM ends the process with status 0 well within a second plus the nodes'
+  ``on_shutdown()``: the executor is driven by ``spin_once`` with a short timeout, so the Python-level
+  handler runs even when no ROS work arrives (rclpy's own handlers are disabled; with them a background
+  process often stayed blocked in the wait). Before the nodes exist, the console-script entry points of
+  ``rrr3_ros.entry`` end the process at once.
+* An exception while constructing a node (bad parameter, missing file) prints one line
   ``<program>: error: <message>`` on stderr, no traceback, and gives exit status 2.
-* A node ends its own run by calling ``request_exit(code)`` (see :class:`RunnableNode`, or any
-  node with a ``requested_exit_code`` attribute): the loop stops before the next spin and the
-  process exits with that code (0 = done, e.g. path complete; non-zero = fatal).
-* An optional ``on_shutdown()`` method is called once after spinning stops, whatever the reason
-  (signal, request, exception in a callback): nodes close files or zero torque there.
-* An exception escaping a callback prints its traceback, still runs ``on_shutdown()`` and gives
-  exit status 1.
+* A node ends the run by calling ``request_exit(code)`` (:class:`RunnableNode`): the loop stops before
+  the next spin and the process exits with that code (0 = done; non-zero = what went wrong). With
+  several nodes, the first request ends the run for all of them.
+* ``on_shutdown()`` is called once per node after spinning stops, whatever the reason, in the order the
+  nodes were given (put a recorder last: it drains what the others published).
+* An exception escaping a callback prints its traceback, still runs every ``on_shutdown()`` and gives exit
+  status 1.
+* Deadlines: a node whose ``next_deadline()`` returns a monotonic time gets ``on_deadline(now)`` called
+  at that time by the spin loop itself (not by an executor timer, whose wake-up jitter is larger): the loop
+  sleeps in the executor's wait until shortly before the deadline, then polls.
 
-Executor: ``RRR3_EXECUTOR=single`` (default) or ``events`` (rclpy.experimental.EventsExecutor),
-or ``run_node(..., executor=...)`` to pin one. Measured with bench/bench_executor.py
-(2 cores): lockstep ping-pong 1.8-3.0 k round trips/s single, 4.2-5.4 k events; both exited in
-0.16-0.22 s after one SIGINT or SIGTERM, busy or idle, in every trial. The default stays
-``single`` because this EventsExecutor raises ``SystemError: null argument to internal routine``
-for any subscription whose callback takes the message info (the recorder needs it), and it is
-experimental; nodes without such callbacks may run with ``events`` for speed.
+Executor: ``events`` (rclpy.experimental.EventsExecutor, the default: 6x the round trips of the
+single-threaded executor in one process) or ``single``; a node that needs the message info of a
+subscription (the recorder's publish time) pins ``single``, because this EventsExecutor raises
+``SystemError: null argument to internal routine`` for such callbacks.
 """
 
 from __future__ import annotations
 
+import gc
 import os
 import signal
 import sys
+import time
 import traceback
-from collections.abc import Callable
+from collections.abc import Callable, Sequence
 from types import FrameType
 
 import rclpy
@@ -41,14 +46,14 @@ from rclpy.signals import SignalHandlerOptions
 
 # Longest time the loop blocks in the executor wait before it looks at the stop flag again.
 SPIN_PERIOD_S = 0.05
-EXECUTOR_ENV = "RRR3_EXECUTOR"
-EXECUTORS = ("single", "events")
+# Before a deadline the loop stops sleeping in the wait this early and polls instead (wake-up jitter).
+DEADLINE_POLL_S = 0.0
+EXECUTORS = ("events", "single")
 EXIT_OK = 0
 EXIT_CALLBACK_ERROR = 1
 EXIT_STARTUP_ERROR = 2
-# Logged by every node once it spins; launchers wait for it before they signal the node.
+# Logged by every process once its nodes spin; launchers may wait for it.
 READY_TEXT = "ready: spinning"
-
 
 _process_args: list[str] | None = None
 
@@ -59,19 +64,26 @@ def process_args() -> list[str]:
 
 
 class RunnableNode(Node):
-    """A Node that can end its own run under :func:`run_node` and has a shutdown hook."""
+    """A Node that can end its run under :func:`run_nodes`, with a shutdown hook and optional deadlines."""
 
     def __init__(self, node_name: str, **kwargs: object) -> None:
         super().__init__(node_name, **kwargs)
         self.requested_exit_code: int | None = None
 
     def request_exit(self, code: int = EXIT_OK) -> None:
-        """Ask run_node to stop spinning and exit the process with ``code``."""
+        """Ask run_nodes to stop spinning and exit the process with ``code``."""
         if self.requested_exit_code is None:
             self.requested_exit_code = int(code)
 
     def on_shutdown(self) -> None:
-        """Called once by run_node after spinning stops; override to release resources."""
+        """Called once after spinning stops; override to release resources."""
+
+    def next_deadline(self) -> float | None:
+        """Monotonic time (s) at which ``on_deadline`` is due, or None (no deadline)."""
+        return None
+
+    def on_deadline(self, now: float) -> None:
+        """Called by the spin loop at (just after) ``next_deadline()``."""
 
 
 class _StopRequest:
@@ -95,31 +107,46 @@ def _one_line(exc: BaseException) -> str:
     return f"{type(exc).__name__}: {text}" if text else type(exc).__name__
 
 
-def executor_kind(pinned: str | None = None) -> str:
-    """``pinned``, else $RRR3_EXECUTOR, else 'single'; ValueError if not a known kind."""
-    kind = pinned if pinned is not None else os.environ.get(EXECUTOR_ENV, "single").strip()
-    kind = kind or "single"
-    if kind not in EXECUTORS:
-        raise ValueError(f"{EXECUTOR_ENV}={kind!r} is not one of {', '.join(EXECUTORS)}")
-    return kind
-
-
 def make_executor(kind: str) -> Executor:
-    """A new executor of ``kind`` ('single' or 'events')."""
+    """A new executor of ``kind`` ('events' or 'single')."""
     if kind == "single":
         return SingleThreadedExecutor()
     if kind == "events":
         from rclpy.experimental import EventsExecutor
 
         return EventsExecutor()
-    raise ValueError(f"{EXECUTOR_ENV}={kind!r} is not one of {', '.join(EXECUTORS)}")
+    raise ValueError(f"executor {kind!r} is not one of {', '.join(EXECUTORS)}")
 
 
-def _spin_until_stopped(executor: Executor, node: Node, stop: _StopRequest) -> None:
-    while stop.signal_name is None and getattr(node, "requested_exit_code", None) is None:
-        if not rclpy.ok(context=node.context):
+def _requested(nodes: Sequence[Node]) -> int | None:
+    for node in nodes:
+        code = getattr(node, "requested_exit_code", None)
+        if code is not None:
+            return int(code)
+    return None
+
+
+def _spin_until_stopped(executor: Executor, nodes: Sequence[Node], stop: _StopRequest) -> None:
+    timed = [n for n in nodes
+             if isinstance(n, RunnableNode) and type(n).next_deadline is not RunnableNode.next_deadline]
+    context = nodes[0].context
+    while stop.signal_name is None and _requested(nodes) is None:
+        if not rclpy.ok(context=context):
             return
-        executor.spin_once(timeout_sec=SPIN_PERIOD_S)
+        timeout = SPIN_PERIOD_S
+        for node in timed:
+            deadline = node.next_deadline()
+            if deadline is None:
+                continue
+            now = time.monotonic()
+            if now >= deadline:
+                node.on_deadline(now)
+                deadline = node.next_deadline()
+                if deadline is None:
+                    continue
+            remaining = deadline - time.monotonic()
+            timeout = min(timeout, max(0.0, remaining - DEADLINE_POLL_S))
+        executor.spin_once(timeout_sec=timeout)
 
 
 def _call_on_shutdown(node: Node, prog: str) -> bool:
@@ -129,19 +156,17 @@ def _call_on_shutdown(node: Node, prog: str) -> bool:
     try:
         hook()
     except Exception as exc:  # a failing hook must not keep the process alive
-        print(f"{prog}: error in on_shutdown: {_one_line(exc)}", file=sys.stderr, flush=True)
+        print(f"{prog}: error in on_shutdown of {node.get_name()}: {_one_line(exc)}", file=sys.stderr, flush=True)
         return False
     return True
 
 
-def run_node(
-    make_node: Callable[[], Node], args: list[str] | None = None, *, executor: str | None = None
-) -> int:
-    """Initialise rclpy, build the node with ``make_node()``, spin it until stopped, clean up.
+def run_nodes(make_nodes: Sequence[Callable[[], Node]], args: list[str] | None = None, *,
+              executor: str = "events") -> int:
+    """Initialise rclpy, build the nodes in order, spin them under one executor until stopped, clean up.
 
-    Returns the process exit status (see the module docstring). ``args`` are the command-line
-    arguments for rclpy (``--ros-args ...``); None means ``sys.argv``. ``executor`` pins the
-    executor kind, overriding $RRR3_EXECUTOR.
+    Returns the process exit status (see the module docstring). ``args`` are the command-line arguments
+    for rclpy (``--ros-args ...``); None means ``sys.argv``.
     """
     global _process_args
     _process_args = list(args) if args is not None else None
@@ -150,20 +175,26 @@ def run_node(
     # Handlers first, so a signal during start-up also ends in a clean exit.
     signal.signal(signal.SIGINT, stop.handle)
     signal.signal(signal.SIGTERM, stop.handle)
+    nodes: list[Node] = []
     try:
-        kind = executor_kind(executor)
         rclpy.init(args=args, signal_handler_options=SignalHandlerOptions.NO)
-        spinner = make_executor(kind)
-        node = make_node()
+        spinner = make_executor(executor)
+        for make in make_nodes:
+            nodes.append(make())
     except Exception as exc:
         print(f"{prog}: error: {_one_line(exc)}", file=sys.stderr, flush=True)
+        for node in nodes:
+            node.destroy_node()
         rclpy.try_shutdown()
         return EXIT_STARTUP_ERROR
     code = EXIT_OK
-    spinner.add_node(node)
-    node.get_logger().info(f"{READY_TEXT} ({kind} executor)")
+    for node in nodes:
+        spinner.add_node(node)
+    # Everything built so far lives to the end: no collector pass needs to walk it during the loop.
+    gc.freeze()
+    nodes[0].get_logger().info(f"{READY_TEXT} ({executor} executor, {len(nodes)} node(s))")
     try:
-        _spin_until_stopped(spinner, node, stop)
+        _spin_until_stopped(spinner, nodes, stop)
     except Exception:
         traceback.print_exc()
         code = EXIT_CALLBACK_ERROR
@@ -171,12 +202,19 @@ def run_node(
     # default handlers, under which a SIGINT 0.1 s later ended the process with status -2).
     signal.signal(signal.SIGINT, signal.SIG_IGN)
     signal.signal(signal.SIGTERM, signal.SIG_IGN)
-    if not _call_on_shutdown(node, prog):
-        code = code or EXIT_CALLBACK_ERROR
-    requested = getattr(node, "requested_exit_code", None)
+    for node in nodes:
+        if not _call_on_shutdown(node, prog):
+            code = code or EXIT_CALLBACK_ERROR
+    requested = _requested(nodes)
     if code == EXIT_OK and stop.signal_name is None and requested is not None:
-        code = int(requested)
-    spinner.remove_node(node)
-    node.destroy_node()
+        code = requested
+    for node in nodes:
+        spinner.remove_node(node)
+        node.destroy_node()
     rclpy.try_shutdown()
     return code
+
+
+def run_node(make_node: Callable[[], Node], args: list[str] | None = None, *, executor: str = "events") -> int:
+    """One node in its own process: ``run_nodes([make_node], ...)``."""
+    return run_nodes([make_node], args, executor=executor)

@@ -6,13 +6,17 @@ import numpy as np
 import pytest
 from rclpy.serialization import deserialize_message, serialize_message
 from rrr3_ros.messages import (
+    JointOrder,
+    JointPointOut,
+    JointStateOut,
+    PoseOut,
     from_stamp,
     joint_point,
     joint_state,
     planar_pose,
     pose_stamped,
+    stamp_ns,
     to_stamp,
-    vector,
 )
 from sensor_msgs.msg import JointState
 from trajectory_msgs.msg import JointTrajectory
@@ -83,18 +87,38 @@ def test_pose_round_trip(phi: float) -> None:
     assert np.allclose(planar_pose(msg), pose, rtol=0.0, atol=1e-12)
 
 
-def test_vector_returns_a_copy_not_a_view_of_the_message() -> None:
-    msg = joint_state(0, NAMES, effort=np.ones(3))
-    v = vector(msg.effort, 3, "effort")
-    v[0] = 5.0
-    assert msg.effort[0] == 1.0
+def test_joint_order_maps_any_permutation_and_names_the_bad_field() -> None:
+    order = JointOrder(NAMES)
+    assert order.order(list(NAMES)) is None
+    perm = order.order(["joint3", "joint1", "joint2"])
+    assert order.values([3.0, 1.0, 2.0], perm, "effort") == (1.0, 2.0, 3.0)
+    with pytest.raises(ValueError, match=r"joint names \['joint1', 'joint1', 'joint3'\] are not"):
+        order.order(["joint1", "joint1", "joint3"])
+    with pytest.raises(ValueError, match="are not"):
+        order.order([f"j{i}" for i in range(10**5)])  # refused on its length, listing a few names only
 
 
 @pytest.mark.parametrize(("values", "match"), [
-    ([1.0, 2.0], r"joint_states.effort has 2 values, expected 3"),
-    ([1.0, float("nan"), 3.0], r"joint_states.effort contains NaN or infinite"),
-    ([1.0, 2.0, float("inf")], r"joint_states.effort contains NaN or infinite"),
+    ([1.0, 2.0], r"joint_states.effort has 2 values for 3 joints"),
+    ([1.0, float("nan"), 3.0], r"joint_states.effort is not finite"),
+    ([1.0, 2.0, float("inf")], r"joint_states.effort is not finite"),
+    ([1e308, 1e308, 0.0], r"joint_states.effort is not finite"),
 ])
-def test_vector_names_the_bad_field(values: list[float], match: str) -> None:
+def test_joint_order_refuses_bad_values(values: list[float], match: str) -> None:
     with pytest.raises(ValueError, match=match):
-        vector(values, 3, "joint_states.effort")
+        JointOrder(NAMES).values(values, None, "joint_states.effort")
+
+
+def test_prebuilt_messages_update_in_place_and_survive_the_wire() -> None:
+    js = JointStateOut(NAMES)
+    a, b, c = _vec(), _vec(), _vec()
+    first = js.fill(5, a, b, c)
+    msg = _wire(first)
+    assert list(msg.name) == list(NAMES) and stamp_ns(msg) == 5
+    assert np.array_equal(msg.position, a) and np.array_equal(msg.velocity, b) and np.array_equal(msg.effort, c)
+    second = js.fill(6, c, a, b)
+    assert second is first and np.array_equal(_wire(second).position, c)  # the same object, new values
+    acc = _wire(JointPointOut(NAMES, ("accelerations",)).fill(7, a))
+    assert stamp_ns(acc) == 7 and np.array_equal(acc.points[0].accelerations, a) and not acc.points[0].positions
+    pose = np.array([0.4, 0.3, -0.7])
+    assert np.allclose(planar_pose(_wire(PoseOut().fill(8, pose))), pose, rtol=0.0, atol=1e-12)

@@ -1,36 +1,56 @@
-"""plant_node: the emulated 3-RRR robot with its sensors, as a ROS 2 node.
+"""plant_node: the emulated 3-RRR robot with its sensors, as a ROS 2 node: the hardware of the loop.
 
-Topics (see the workspace README): publishes `joint_states` (sensor_msgs/JointState: encoder angle,
+Publishes, every sample k with stamp s_k: `joint_states` (sensor_msgs/JointState: encoder angle,
 velocity, effort = force/current sensor torque), `joint_accelerations` (trajectory_msgs/JointTrajectory,
-one point whose `accelerations` are the accelerometer reading, same stamp), `platform_pose`
-(geometry_msgs/PoseStamped, true pose by forward kinematics), `disturbance` (JointState effort = the
-true injected torque, for analysis only), `/clock` in lockstep and `/diagnostics`; subscribes to
-`joint_commands` (sensor_msgs/JointState, effort per named joint). When a viewer listens,
-`mechanism_markers` (visualization_msgs/MarkerArray, legs and platform as lines) at about 30 Hz.
+one point whose `accelerations` are the accelerometer reading), and `/clock` in lockstep; to listeners
+only: `platform_pose` (geometry_msgs/PoseStamped, true pose), `disturbance` (JointState effort = the true
+injected torque), `joint_states_true` (JointState: true angle and velocity at s_k, effort = the torque
+applied over [s_k, s_k + T), published once that period is integrated) and `mechanism_markers`
+(visualization_msgs/MarkerArray, about 30 Hz of sim time). `/diagnostics` once a second and on every
+state change. Subscribes to `joint_commands` (sensor_msgs/JointState effort, stamped with the sample it
+answers).
 
-Timing: lockstep advances one control period per valid command whose stamp answers the current
-sample (deterministic); realtime steps on a wall timer with the latest command held. Both start
-(WAITING -> RUNNING) once `min_subscribers` joint_states readers and a joint_commands publisher matched.
-Safe state: when no valid command arrives for `command_timeout` (wall time), the drives are disabled
-(zero torque) and the brakes hold the mechanism still: integration pauses, the frozen sample (velocity
-and effort zero) is republished at 10 Hz, and /diagnostics says SAFE_STOP. A valid command resumes.
-A motion reaching the singularity margin stops the node with exit status 3 and a clear error.
+The loop protocol (rrr3_ros.loop_protocol) decides what is accepted: lockstep integrates [s_k, s_k + T)
+only with the command stamped s_k, resends an unanswered sample after `resend_period` and fails the run
+(exit 4) when a sample stays unanswered for `peer_timeout`; realtime ticks on absolute deadlines, applies
+the command answering s_k when it came in time and holds the previous one otherwise, and goes to
+SAFE_STOP (zero torque, brakes on; time goes on) after `command_timeout` without a fresh command.
+The run starts once `min_subscribers` joint_states readers and one joint_commands publisher matched and
+no other publisher is on the loop's topics (another run on this domain fails the start). It ends after
+the period of the sample at `duration` (exit 0), at the singularity margin (exit 3), or on failure (exit 4).
 """
 
 from __future__ import annotations
 
 import json
+import math
+import os
 import sys
 import time
 from pathlib import Path
+from typing import Any
 
 import numpy as np
 from diagnostic_msgs.msg import DiagnosticArray, DiagnosticStatus, KeyValue
 from geometry_msgs.msg import PoseStamped
 from rclpy.clock import Clock, ClockType
+from rclpy.event_handler import PublisherEventCallbacks, QoSPublisherMatchedInfo, SubscriptionEventCallbacks
+from rclpy.qos import QoSProfile
 from rosgraph_msgs.msg import Clock as ClockMsg
 from rrr3_model.kinematics import SingularityError, elbows, platform_joints
-from rrr3_ros.messages import from_stamp, joint_point, joint_state, mechanism_markers, pose_stamped, to_stamp
+from rrr3_ros.loop_protocol import (
+    AnswerWatchdog,
+    CommandTimeout,
+    InputLedger,
+    LockstepPlantGate,
+    PublisherGuard,
+    RealtimePlantGate,
+    RunState,
+    RunStateMachine,
+    TickStats,
+    Verdict,
+)
+from rrr3_ros.messages import JointOrder, JointPointOut, JointStateOut, PoseOut, mechanism_markers, stamp_ns
 from rrr3_ros.node_main import RunnableNode, run_node
 from rrr3_ros.params import declare_params
 from rrr3_ros.qos import clock_qos, data_qos
@@ -42,223 +62,346 @@ from visualization_msgs.msg import MarkerArray
 from rrr3_sim.plant import PlantSample
 from rrr3_sim.plant_params import PLANT_PARAMS, plant_setup
 
-EXIT_SINGULAR = 3
-RESEND_AFTER_S = 0.5  # lockstep: resend the first sample if nobody answered (late joiners)
-SAFE_REPUBLISH_S = 0.1
 MARKER_PERIOD_S = 1.0 / 30.0  # mechanism markers at about 30 Hz of simulated time, for a viewer
+WATCH_PERIOD_S = 0.01  # wall: start-up check, lockstep resend/peer watchdog
+GRAPH_PERIOD_S = 0.1  # wall: who publishes on the loop's topics
+COMMANDS = "/joint_commands"
+# Realtime diagnostics turn WARN when the window falls below these (the loop does not hold its rate).
+RT_MIN_FRESH = 0.99
+RT_MIN_RATE = 0.97
+RT_MAX_MISSED = 0.01
 
 
 class PlantNode(RunnableNode):
-    def __init__(self) -> None:
-        super().__init__("plant_node")
+    def __init__(self, **kwargs: object) -> None:
+        super().__init__("plant_node", **kwargs)
         p = declare_params(self, PLANT_PARAMS)
         self.setup = plant_setup(p)
         self.plant = self.setup.make_plant()
-        self.plant.warm_up()  # compile the integrator now, not inside the first control period
-        self.names = list(p["joint_names"])  # type: ignore[arg-type]
+        self.plant.warm_up()  # compile (or load) the integrator now, not inside the first control period
+        self.names = list(p["joint_names"])
+        self.order = JointOrder(self.names)
         self.lockstep = p["timing_mode"] == "lockstep"
-        self.timeout = float(p["command_timeout"])  # type: ignore[arg-type]
-        self.duration = float(p["duration"])  # type: ignore[arg-type]
-        self.min_subscribers = int(p["min_subscribers"])  # type: ignore[arg-type]
-        self.start_delay = float(p["start_delay"])  # type: ignore[arg-type]
-        self.readers_seen = 0.0
+        self.period = self.plant.config.control_period
+        self.period_ns = seconds_to_ns(self.period)
+        duration = float(p["duration"])
+        self.last_k = round(duration / self.period) if duration > 0 else None  # the last sample of the run
+        self.min_subscribers = int(p["min_subscribers"])
+        self.start_delay = float(p["start_delay"])
         self.stats_file = str(p["stats_file"])
-        self.wall = Clock(clock_type=ClockType.STEADY_TIME)
-        q = data_qos()
-        self.pub_js = self.create_publisher(JointState, "joint_states", q)
-        self.pub_acc = self.create_publisher(JointTrajectory, "joint_accelerations", q)
-        self.pub_pose = self.create_publisher(PoseStamped, "platform_pose", q)
-        self.pub_dist = self.create_publisher(JointState, "disturbance", q)
-        self.pub_diag = self.create_publisher(DiagnosticArray, "/diagnostics", q)
-        self.pub_markers = self.create_publisher(MarkerArray, "mechanism_markers", q)
-        self.marker_every = max(1, round(MARKER_PERIOD_S / self.plant.config.control_period))
-        self.pub_clock = self.create_publisher(ClockMsg, "/clock", clock_qos()) if self.lockstep else None
-        # realtime: only the newest command matters (a backlog would add latency); lockstep: every one.
-        self.create_subscription(JointState, "joint_commands", self.on_command, q if self.lockstep else data_qos(1))
-        self.published = {"joint_states": 0, "joint_accelerations": 0, "platform_pose": 0, "disturbance": 0,
-                          "/clock": 0, "/diagnostics": 0, "mechanism_markers": 0}
-        self.rejected = 0
-        self.safe_stops = 0
-        self.state = "WAITING"  # WAITING -> RUNNING <-> SAFE_STOP, or SINGULAR / DONE
-        self.sample_ns = 0
-        self.last_sample_wall = 0.0
-        self.last_command_wall = time.monotonic()
+        self.run = RunStateMachine()
+        self.ledger = InputLedger()
+        self.lock_gate = LockstepPlantGate()
+        self.rt_gate = RealtimePlantGate()
+        self.watchdog = AnswerWatchdog(float(p["resend_period"]), float(p["peer_timeout"]))
+        self.timeout = CommandTimeout(float(p["command_timeout"]))
+        self.ticks = TickStats(self.period)
+        self.fresh = self.stale = 0
+        self._window_fresh = self._window_stale = 0
         self.commands = 0
-        self.latest = np.zeros(3)
-        if self.lockstep:
-            self.create_timer(0.02, self.lockstep_watchdog, clock=self.wall)
-        else:
-            self.create_timer(self.plant.config.control_period, self.realtime_tick, clock=self.wall)
-        self.create_timer(1.0, self.publish_diagnostics, clock=self.wall)
+        q = data_qos()
+        self.listeners: dict[str, int] = {}
+        self.published: dict[str, int] = {}
+        self.pub_js = self._publisher(JointState, "joint_states", q)
+        self.pub_acc = self._publisher(JointTrajectory, "joint_accelerations", q)
+        self.pub_pose = self._publisher(PoseStamped, "platform_pose", q)
+        self.pub_dist = self._publisher(JointState, "disturbance", q)
+        self.pub_true = self._publisher(JointState, "joint_states_true", q)
+        self.pub_markers = self._publisher(MarkerArray, "mechanism_markers", q)
+        self.pub_diag = self._publisher(DiagnosticArray, "/diagnostics", q)
+        self.pub_clock = self._publisher(ClockMsg, "/clock", clock_qos()) if self.lockstep else None
+        self.out_js = JointStateOut(self.names)
+        self.out_acc = JointPointOut(self.names, ("accelerations",))
+        self.out_pose = PoseOut()
+        self.out_dist = JointStateOut(self.names, ("effort",))
+        self.out_true = JointStateOut(self.names)
+        self.clock_msg = ClockMsg()
+        self.marker_every = max(1, round(MARKER_PERIOD_S / self.period))
+        # The loop's inputs and outputs each have one publisher; more is another run or an intruder.
+        guarded = [COMMANDS, "/joint_states", "/joint_accelerations"] + (["/clock"] if self.lockstep else [])
+        self.input_guards = {t: PublisherGuard(t, self.ledger) for t in guarded}
+        self.create_subscription(JointState, "joint_commands", self.on_command, q if self.lockstep else data_qos(1),
+                                 event_callbacks=SubscriptionEventCallbacks(matched=lambda _i: self.check_graph()))
+        self.k = 0  # index of the current sample (published, its period open)
+        self.sample: PlantSample | None = None
+        self.held = np.zeros(3)  # realtime: the torque applied until a fresh command replaces it
+        self.wired_since: float | None = None
+        self.start_ns = 0  # s_0
+        self.start_wall = 0.0  # monotonic time of sample 0 (realtime deadlines)
+        self.deadline: float | None = None
+        self.wall_start = self.wall_end = 0.0
+        steady = Clock(clock_type=ClockType.STEADY_TIME)
+        self.create_timer(WATCH_PERIOD_S, self.watch, clock=steady)
+        self.create_timer(GRAPH_PERIOD_S, self.check_graph, clock=steady)
+        self.create_timer(1.0, self.publish_diagnostics, clock=steady)
+        priority = int(p["realtime_priority"])
+        if priority and not self.lockstep:
+            try:  # the main thread runs the ticks; the middleware's threads keep their scheduling
+                os.sched_setscheduler(0, os.SCHED_FIFO, os.sched_param(priority))
+            except OSError as exc:
+                raise ValueError(f"parameter 'realtime_priority' = {priority}: SCHED_FIFO refused by the OS "
+                                 f"({exc.strerror}; needs CAP_SYS_NICE): use 0") from None
         self.get_logger().info(
-            f"plant {p['timing_mode']}: period {self.plant.config.control_period} s, physics "
-            f"{self.plant.config.physics_dt} s, disturbance {self.setup.disturbance.describe()}"
-        )
+            f"plant {p['timing_mode']}: period {self.period} s, physics {self.plant.config.physics_dt} s, "
+            f"disturbance {self.setup.disturbance.describe()}, backend {self.plant.backend}")
 
-    # --- commands -------------------------------------------------------------------------
-    def parse_command(self, msg: JointState) -> np.ndarray:
-        names = list(msg.name)
-        if len(names) != len(set(names)):
-            raise ValueError(f"command names joints twice: {names}")
-        unknown = [n for n in names if n not in self.names]
-        if unknown:
-            raise ValueError(f"command for unknown joint(s) {unknown} (plant joints: {self.names})")
-        if sorted(names) != sorted(self.names):
-            raise ValueError(f"command must name all joints {self.names}, got {names}")
-        if len(msg.effort) != len(names):
-            raise ValueError(f"command has {len(msg.effort)} efforts for {len(names)} joints")
-        effort = np.asarray(msg.effort, dtype=float)
-        if not np.all(np.isfinite(effort)):
-            raise ValueError(f"command effort is not finite: {list(msg.effort)}")
-        order = [names.index(n) for n in self.names]
-        return effort[order]
+    def _publisher(self, msg_type: type, topic: str, qos: QoSProfile) -> Any:
+        """A publisher whose reader count is kept up to date by its match events (no graph query per tick)."""
+        key = topic.lstrip("/")
+        self.published[key] = 0
+        self.listeners[key] = 0
 
-    def reject(self, why: str) -> None:
-        self.rejected += 1
-        self.get_logger().warning(f"rejected command #{self.rejected}: {why}", throttle_duration_sec=1.0)
+        def matched(info: QoSPublisherMatchedInfo) -> None:
+            self.listeners[key] = info.current_count
+
+        return self.create_publisher(msg_type, topic, qos, event_callbacks=PublisherEventCallbacks(matched=matched))
+
+    def _send(self, key: str, pub: Any, msg: Any) -> None:
+        pub.publish(msg)
+        self.published[key] += 1
+
+    # --- who else is on the loop's topics ------------------------------------------------------
+    def check_graph(self) -> None:
+        for topic, guard in self.input_guards.items():
+            names = [f"{i.node_namespace.rstrip('/')}/{i.node_name}" for i in self.get_publishers_info_by_topic(topic)]
+            if guard.update(names):
+                if guard.foreign:
+                    self.get_logger().error(guard.describe())
+                else:
+                    self.get_logger().info(f"{topic}: one publisher again, input accepted")
+                self.publish_diagnostics()
+
+    def foreign_topics(self) -> list[str]:
+        return [g.describe() for g in self.input_guards.values() if g.foreign]
+
+    # --- commands ---------------------------------------------------------------------------
+    def refuse(self, reason: str, detail: str) -> None:
+        n = self.ledger.refuse(COMMANDS, reason)
+        self.get_logger().warning(f"refused joint_commands #{n} ({reason}): {detail}", throttle_duration_sec=1.0)
 
     def on_command(self, msg: JointState) -> None:
         try:
-            tau = self.parse_command(msg)
+            effort = self.order.values(msg.effort, self.order.order(msg.name), "joint_commands.effort")
         except ValueError as exc:
-            self.reject(str(exc))
+            self.refuse("malformed", str(exc))
             return
-        if self.state in ("SINGULAR", "DONE"):
+        if self.input_guards[COMMANDS].foreign:
+            self.refuse("foreign publisher", self.input_guards[COMMANDS].describe())
             return
-        if self.lockstep:
-            stamp = from_stamp(msg.header.stamp)
-            if stamp != self.sample_ns or self.state == "WAITING":
-                self.reject(f"stamp {stamp} ns does not answer the current sample {self.sample_ns} ns")
-                return
-        self.commands += 1
-        self.last_command_wall = time.monotonic()
-        if self.state == "SAFE_STOP":
-            self.get_logger().info("valid commands again: leaving SAFE_STOP")
-            self.set_state("RUNNING")
-        if self.lockstep:
-            self.advance(tau)
-        else:
-            self.latest = tau
+        stamp = stamp_ns(msg)
+        verdict = (self.lock_gate if self.lockstep else self.rt_gate).offer(stamp, effort)
+        self.ledger.note(COMMANDS, verdict)
+        if verdict.foreign:
+            self.get_logger().warning(f"refused joint_commands stamped {stamp} ns: {verdict.value}",
+                                      throttle_duration_sec=1.0)
+        if verdict is Verdict.ACCEPTED:
+            self.commands += 1
+            if self.lockstep and self.run.state is RunState.RUNNING:
+                self.watchdog.answered()
+                self.close_period(np.array(effort))
 
-    # --- stepping -------------------------------------------------------------------------
-    def advance(self, tau: np.ndarray) -> None:
+    # --- start --------------------------------------------------------------------------------
+    def watch(self) -> None:
+        now = time.monotonic()
+        if self.run.state is RunState.WAITING:
+            self.try_start(now)
+        elif self.lockstep and self.run.state is RunState.RUNNING:
+            action = self.watchdog.poll(now)
+            if action == "resend":
+                self.publish_loop_topics()
+            elif action == "fail":
+                why = (f"no command answered sample {self.k} (t = {self.plant.time:.3f} s) for "
+                       f"{self.watchdog.peer_timeout} s; {COMMANDS} publishers: "
+                       f"{self.input_guards[COMMANDS].publishers or 'none'}")
+                self.end(RunState.FAILED, why)
+
+    def try_start(self, now: float) -> None:
+        """Leave WAITING once the loop is wired (readers and a commander matched, then start_delay);
+        refuse to start where another publisher already is on the loop's topics."""
+        self.check_graph()
+        if self.pub_js.get_subscription_count() < self.min_subscribers or not self.input_guards[COMMANDS].publishers:
+            self.wired_since = None
+            return
+        self.wired_since = self.wired_since or now
+        if now - self.wired_since < self.start_delay:
+            return
+        foreign = self.foreign_topics()
+        if foreign:
+            self.end(RunState.FAILED, "another publisher is on this ROS domain's loop topics (another run?): "
+                     + "; ".join(foreign))
+            return
+        self.run.to(RunState.RUNNING, "loop wired")
+        self.wall_start = now
+        self.start_ns = 0 if self.lockstep else self.get_clock().now().nanoseconds
+        self.start_wall = now
+        self.get_logger().info(f"loop wired: sample 0 at stamp {self.start_ns} ns")
+        self.timeout.started(now)
+        self.publish_sample()
+        if not self.lockstep:
+            self.deadline = self.start_wall + self.period
+
+    # --- the periodic close of [s_k, s_k + T) ----------------------------------------------------
+    def close_period(self, tau: np.ndarray) -> bool:
+        """Integrate the current period with `tau` (or hold it braked in SAFE_STOP), publish its truth,
+        then end the run or publish the next sample. False when the run ended."""
+        sample = self.sample
+        assert sample is not None
+        stamp = self.stamp(self.k)
         try:
-            self.plant.step(tau)
+            if self.run.state is RunState.SAFE_STOP:
+                self.plant.hold()
+            else:
+                self.plant.step(tau)
         except SingularityError as exc:
-            self.get_logger().error(f"simulation stopped: {exc}")
-            self.set_state("SINGULAR", str(exc))
             self.plant.safe_stop()
-            self.request_exit(EXIT_SINGULAR)
-            return
-        if self.duration > 0 and self.plant.time >= self.duration - 1e-12:
-            self.publish_sample()
-            self.set_state("DONE", f"duration {self.duration} s reached")
-            self.request_exit(0)
-            return
+            self.end(RunState.SINGULAR, f"simulation stopped: {exc}")
+            return False
+        if self.listeners["joint_states_true"]:
+            self._send("joint_states_true", self.pub_true,
+                       self.out_true.fill(stamp, sample.true_position, sample.true_velocity, self.plant.applied))
+        if self.last_k is not None and self.k >= self.last_k:
+            self.end(RunState.DONE, f"duration reached: {self.k + 1} samples")
+            return False
+        self.k += 1
         self.publish_sample()
+        return True
 
-    def lockstep_watchdog(self) -> None:
-        now = time.monotonic()
-        if self.state == "WAITING":
-            self.start_when_wired(now)
-            return
-        if self.state == "RUNNING":
-            if self.commands == 0:
-                if now - self.last_sample_wall > RESEND_AFTER_S:
-                    self.publish_sample()  # the first sample may have gone out before every reader matched
-            elif now - self.last_sample_wall > self.timeout:
-                self.enter_safe_stop(now - self.last_sample_wall)  # the sample stays unanswered
-        elif self.state == "SAFE_STOP" and now - self.last_sample_wall > SAFE_REPUBLISH_S:
-            self.publish_sample()
+    def next_deadline(self) -> float | None:
+        return self.deadline
 
-    def start_when_wired(self, now: float) -> None:
-        """Leave WAITING once the loop is wired (readers and a commander matched, then start_delay):
-        starting earlier loses samples (lockstep) or runs into the command timeout (realtime)."""
-        if (self.pub_js.get_subscription_count() >= self.min_subscribers
-                and self.count_publishers("joint_commands") >= 1):
-            self.readers_seen = self.readers_seen or now
-        if self.readers_seen and now - self.readers_seen >= self.start_delay:
-            self.set_state("RUNNING")
-            self.last_command_wall = now
-            self.get_logger().info("loop wired: first sample published")
-            self.publish_sample()
+    def on_deadline(self, now: float) -> None:
+        """Realtime tick closing the period of sample k with the command answering s_k if it came in time;
+        periods whose deadline also passed (missed deadlines) are closed in turn with the command held."""
+        assert self.deadline is not None
+        late = now - self.deadline
+        missed = int(late // self.period)
+        self.ticks.tick(now, late, missed)
+        for _ in range(1 + missed):
+            effort = self.rt_gate.take(self.stamp(self.k))
+            if effort is not None:
+                self.fresh += 1
+                self._window_fresh += 1
+                self.held = np.array(effort)
+                self.timeout.fresh(now)
+                if self.run.state is RunState.SAFE_STOP:
+                    self.run.to(RunState.RUNNING, "fresh commands again")
+                    self.get_logger().info("fresh commands again: leaving SAFE_STOP")
+                    self.publish_diagnostics()
+            else:
+                self.stale += 1
+                self._window_stale += 1
+            if self.run.state is RunState.RUNNING and self.timeout.expired(now):
+                self.enter_safe_stop(now)
+            if not self.close_period(self.held):
+                return
+        self.deadline = self.start_wall + (self.k + 1) * self.period
 
-    def realtime_tick(self) -> None:
-        now = time.monotonic()
-        if self.state == "WAITING":
-            self.start_when_wired(now)
-            return
-        if self.state == "RUNNING" and now - self.last_command_wall > self.timeout:
-            self.enter_safe_stop(now - self.last_command_wall)
-        if self.state == "RUNNING":
-            self.advance(self.latest)
-        elif self.state == "SAFE_STOP" and now - self.last_sample_wall > SAFE_REPUBLISH_S:
-            self.publish_sample()
-
-    def enter_safe_stop(self, silent_s: float) -> None:
-        why = f"no valid command for {silent_s:.3f} s (timeout {self.timeout} s)"
-        self.get_logger().error(f"SAFE_STOP: {why}: zero torque, brakes on")
+    def enter_safe_stop(self, now: float) -> None:
+        why = (f"no fresh command for {self.timeout.silent_for(now):.3f} s (command_timeout "
+               f"{self.timeout.timeout} s): zero torque, brakes on")
+        self.get_logger().error(f"SAFE_STOP: {why}")
         self.plant.safe_stop()
-        self.latest = np.zeros(3)
-        self.safe_stops += 1
-        self.set_state("SAFE_STOP", why)
-        self.publish_sample()
-
-    # --- publishing -----------------------------------------------------------------------
-    def stamp_ns(self, s: PlantSample) -> int:
-        return seconds_to_ns(s.t) if self.lockstep else self.get_clock().now().nanoseconds
-
-    def publish_sample(self) -> None:
-        s = self.plant.sample()
-        ns = self.stamp_ns(s)
-        self.sample_ns = ns
-        self.last_sample_wall = time.monotonic()
-        if self.pub_clock is not None:
-            self.pub_clock.publish(ClockMsg(clock=to_stamp(ns)))
-            self.published["/clock"] += 1
-        self.pub_js.publish(joint_state(ns, self.names, s.position, s.velocity, s.effort))
-        self.pub_acc.publish(joint_point(ns, self.names, accelerations=s.acceleration))
-        self.published["joint_states"] += 1
-        self.published["joint_accelerations"] += 1
-        # Analysis-only topics go out only when someone (a recorder, a viewer) listens: two fewer
-        # messages per period for an unrecorded realtime loop.
-        if self.pub_pose.get_subscription_count():
-            self.pub_pose.publish(pose_stamped(ns, s.pose))
-            self.published["platform_pose"] += 1
-        if self.pub_dist.get_subscription_count():
-            self.pub_dist.publish(joint_state(ns, self.names, effort=s.disturbance))
-            self.published["disturbance"] += 1
-        if self.plant.steps % self.marker_every == 0 and self.pub_markers.get_subscription_count():
-            robot = self.plant.robot
-            self.pub_markers.publish(mechanism_markers(ns, robot.base_joints, elbows(robot, s.true_position),
-                                                       platform_joints(robot, s.pose)))
-            self.published["mechanism_markers"] += 1
-
-    def set_state(self, state: str, message: str = "") -> None:
-        self.state = state
-        self.status_message = message
+        self.held = np.zeros(3)
+        self.run.to(RunState.SAFE_STOP, why)
         self.publish_diagnostics()
 
+    def end(self, state: RunState, why: str) -> None:
+        (self.get_logger().info if state is RunState.DONE else self.get_logger().error)(f"{state}: {why}")
+        self.run.to(state, why)
+        self.deadline = None
+        self.wall_end = time.monotonic()
+        self.publish_diagnostics()
+        self.request_exit(self.run.exit_code or 0)
+
+    # --- publishing -----------------------------------------------------------------------------
+    def stamp(self, k: int) -> int:
+        return self.start_ns + k * self.period_ns
+
+    def publish_sample(self) -> None:
+        """Read the sensors for sample k and publish it; analysis-only topics go to listeners only."""
+        s = self.plant.sample()
+        self.sample = s
+        ns = self.stamp(self.k)
+        self.clock_msg.clock.sec, self.clock_msg.clock.nanosec = divmod(ns, 1_000_000_000)
+        self.out_js.fill(ns, s.position, s.velocity, s.effort)
+        self.out_acc.fill(ns, s.acceleration)
+        (self.lock_gate if self.lockstep else self.rt_gate).published(ns)
+        self.publish_loop_topics()
+        self.watchdog.sent(time.monotonic())
+        if self.listeners["platform_pose"]:
+            self._send("platform_pose", self.pub_pose, self.out_pose.fill(ns, s.pose))
+        if self.listeners["disturbance"]:
+            self._send("disturbance", self.pub_dist, self.out_dist.fill(ns, s.disturbance))
+        if self.k % self.marker_every == 0 and self.listeners["mechanism_markers"]:
+            robot = self.plant.robot
+            self._send("mechanism_markers", self.pub_markers, mechanism_markers(
+                ns, robot.base_joints, elbows(robot, s.true_position), platform_joints(robot, s.pose)))
+
+    def publish_loop_topics(self) -> None:
+        """/clock (lockstep), joint_states and joint_accelerations of the current sample (again, on a resend)."""
+        if self.pub_clock is not None:
+            self._send("clock", self.pub_clock, self.clock_msg)
+        self._send("joint_states", self.pub_js, self.out_js.msg)
+        self._send("joint_accelerations", self.pub_acc, self.out_acc.msg)
+
+    # --- diagnostics and summary ------------------------------------------------------------------
+    def loop_values(self) -> dict[str, object]:
+        """What means something in this timing mode (lockstep: progress and recovery; realtime: timing)."""
+        refused = sum(self.ledger.refused.values())
+        values: dict[str, object] = {"timing_mode": "lockstep" if self.lockstep else "realtime",
+                                     "sim_time": round(self.plant.time, 9), "samples": self.k + 1 if self.sample else 0,
+                                     "commands": self.commands, "refused_input": refused,
+                                     "safe_stops": self.run.safe_stops}
+        if self.lockstep:
+            wall = (self.wall_end or time.monotonic()) - self.wall_start if self.wall_start else 0.0
+            values |= {"resends": self.watchdog.resends, "ticks_per_s": round(self.k / wall, 1) if wall else 0.0,
+                       "waiting_s": round(self.watchdog.waited(time.monotonic()), 3)}
+        else:
+            values |= {"fresh_commands": self.fresh, "stale_ticks": self.stale}
+        return values
+
+    def _realtime_window(self) -> tuple[dict[str, object], list[str]]:
+        w = self.ticks.window()
+        n = self._window_fresh + self._window_stale
+        fresh = self._window_fresh / n if n else math.nan
+        self._window_fresh = self._window_stale = 0
+        warnings = []
+        if n and fresh < RT_MIN_FRESH:
+            warnings.append(f"fresh commands on {100 * fresh:.1f}% of ticks")
+        if w["ticks"] > 1 and w["rate_hz"] < RT_MIN_RATE / self.period:
+            warnings.append(f"tick rate {w['rate_hz']:.0f} Hz of {1 / self.period:.0f}")
+        if w["ticks"] and w["missed_deadlines"] > RT_MAX_MISSED * w["ticks"]:
+            warnings.append(f"{w['missed_deadlines']} missed deadlines in {w['ticks']} ticks")
+        return {"window_fresh_ratio": round(fresh, 4), **{f"window_{k}": v for k, v in w.items()}}, warnings
+
     def publish_diagnostics(self) -> None:
-        if self.pub_diag.get_subscription_count() == 0:
+        if not self.listeners["diagnostics"]:
             return  # nobody listens yet (a recorder still discovering us): nothing is published, or lost
-        level = {"SINGULAR": DiagnosticStatus.ERROR, "SAFE_STOP": DiagnosticStatus.WARN}.get(
-            self.state, DiagnosticStatus.OK)
+        values = self.loop_values()
+        warnings = self.foreign_topics()
+        if not self.lockstep and self.run.state in (RunState.RUNNING, RunState.SAFE_STOP):
+            window, late = self._realtime_window()
+            values |= window
+            warnings += late
+        level = {RunState.SINGULAR: DiagnosticStatus.ERROR, RunState.FAILED: DiagnosticStatus.ERROR,
+                 RunState.SAFE_STOP: DiagnosticStatus.WARN}.get(self.run.state, DiagnosticStatus.OK)
+        if warnings and level == DiagnosticStatus.OK:
+            level = DiagnosticStatus.WARN
+        text = ": ".join(x for x in (str(self.run.state), self.run.message) if x)
         st = DiagnosticStatus(level=level, name="plant_node: plant", hardware_id="rrr3_sim",
-                              message=f"{self.state}: {getattr(self, 'status_message', '')}".rstrip(": "))
-        st.values = [KeyValue(key="sim_time", value=f"{self.plant.time:.6f}"),
-                     KeyValue(key="commands", value=str(self.commands)),
-                     KeyValue(key="rejected_commands", value=str(self.rejected))]
+                              message="; ".join([text, *warnings]))
+        st.values = [KeyValue(key=k, value=f"{v:.9g}" if isinstance(v, float) else str(v)) for k, v in values.items()]
         msg = DiagnosticArray(status=[st])
         msg.header.stamp = self.get_clock().now().to_msg()
-        self.pub_diag.publish(msg)
-        self.published["/diagnostics"] += 1
+        self._send("diagnostics", self.pub_diag, msg)
 
     def on_shutdown(self) -> None:
         self.plant.safe_stop()
-        summary = {"node": "plant_node", "state": self.state, "message": getattr(self, "status_message", ""),
-                   "sim_time": self.plant.time, "commands": self.commands, "rejected_commands": self.rejected,
-                   "safe_stops": self.safe_stops, "published": self.published}
+        summary = {"node": "plant_node", "state": str(self.run.state), "message": self.run.message,
+                   "exit_code": self.run.exit_code, **self.loop_values(), "ledger": self.ledger.summary(),
+                   "published": {("/" + k): v for k, v in self.published.items()}}
+        if not self.lockstep:
+            summary["realtime"] = self.ticks.total()
         self.get_logger().info(f"exit: {json.dumps(summary)}")
         if self.stats_file:
             Path(self.stats_file).write_text(json.dumps(summary, indent=2))

@@ -1,11 +1,12 @@
-"""trajectory_node: streams the triangle or rectangle joint setpoints, as a ROS 2 node.
+"""trajectory_node: streams the triangle or rectangle joint setpoints, driven by the plant's samples.
 
-Publishes `joint_setpoint` (trajectory_msgs/JointTrajectory with one point: positions, velocities,
-accelerations), `desired_pose` (geometry_msgs/PoseStamped) and, once the path is complete,
-`trajectory_done` (std_msgs/Bool true, transient local, so a late orchestrator sees it too).
-lockstep: one setpoint per `/clock` message, stamped with it (driven by messages: sim-time timers
-skip ticks when /clock runs fast). realtime: a wall timer at `publish_period`; the path holds its start
-point until a plant publishes joint_states, and t runs from then.
+Subscribes to `joint_states` for its stamps only; publishes `joint_setpoint` (trajectory_msgs/JointTrajectory
+with one point: positions, velocities, accelerations), `desired_pose` (geometry_msgs/PoseStamped) and, once
+the path is complete, `trajectory_done` (std_msgs/Bool true, transient local, so a late listener sees it).
+For sample k it sends the setpoint for k+1, stamped s_k + T, so that it is on the wire before that sample
+(rrr3_ros.loop_protocol.SetpointSchedule). Path time: lockstep t = s_k (sim time, as the offline runner);
+realtime t = s_k - s_0, from the first sample it receives: the path starts when the plant starts.
+Setpoints are computed in blocks by the vectorised generator, the same call as the offline runner makes.
 An unreachable or near-singular path is refused at start-up (exit status 2, the reason on stderr).
 """
 
@@ -15,87 +16,110 @@ import json
 import sys
 from pathlib import Path
 
+import numpy as np
 from geometry_msgs.msg import PoseStamped
+from rclpy.event_handler import SubscriptionEventCallbacks
 from rclpy.qos import DurabilityPolicy, QoSProfile, ReliabilityPolicy
-from rosgraph_msgs.msg import Clock as ClockMsg
 from rrr3_model.params import load_robot
-from rrr3_ros.messages import from_stamp, joint_point, pose_stamped
+from rrr3_ros.loop_protocol import InputLedger, PublisherGuard, SetpointSchedule
+from rrr3_ros.messages import JointPointOut, PoseOut, stamp_ns
 from rrr3_ros.node_main import RunnableNode, run_node
 from rrr3_ros.params import declare_params
-from rrr3_ros.qos import clock_qos, data_qos
-from rrr3_ros.timebase import ns_to_seconds, seconds_to_ns
+from rrr3_ros.qos import data_qos
+from rrr3_ros.timebase import seconds_to_ns
+from sensor_msgs.msg import JointState
 from std_msgs.msg import Bool
 from trajectory_msgs.msg import JointTrajectory
 
 from rrr3_trajectory.config import trajectory_from_config
+from rrr3_trajectory.setpoints import JointSetpoints
 from rrr3_trajectory.trajectory_params import TRAJECTORY_PARAMS, path_config
+
+BLOCK = 1000  # setpoints computed per vectorised call
+SAMPLES = "/joint_states"
 
 
 class TrajectoryNode(RunnableNode):
-    def __init__(self) -> None:
-        super().__init__("trajectory_node")
+    def __init__(self, **kwargs: object) -> None:
+        super().__init__("trajectory_node", **kwargs)
         p = declare_params(self, TRAJECTORY_PARAMS)
         self.traj = trajectory_from_config(path_config(p), load_robot(str(p["robot_file"]) or None))
-        self.names = list(p["joint_names"])  # type: ignore[arg-type]
+        self.names = list(p["joint_names"])
         self.stats_file = str(p["stats_file"])
-        self.min_subscribers = int(p["min_subscribers"])  # type: ignore[arg-type]
+        self.min_subscribers = int(p["min_subscribers"])
+        self.lockstep = p["timing_mode"] == "lockstep"
+        self.period_ns = seconds_to_ns(float(p["publish_period"]))
+        self.schedule = SetpointSchedule(self.period_ns, self.lockstep)
+        self.ledger = InputLedger()
+        self.guard = PublisherGuard(SAMPLES, self.ledger)
         q = data_qos()
         self.pub_sp = self.create_publisher(JointTrajectory, "joint_setpoint", q)
         self.pub_pose = self.create_publisher(PoseStamped, "desired_pose", q)
         latched = QoSProfile(depth=1, reliability=ReliabilityPolicy.RELIABLE,
                              durability=DurabilityPolicy.TRANSIENT_LOCAL)
         self.pub_done = self.create_publisher(Bool, "trajectory_done", latched)
-        self.published = {"joint_setpoint": 0, "desired_pose": 0, "trajectory_done": 0}
+        self.out_sp = JointPointOut(self.names, ("positions", "velocities", "accelerations"))
+        self.out_pose = PoseOut()
+        self.published = {"/joint_setpoint": 0, "/desired_pose": 0, "/trajectory_done": 0}
         self.announced = False
-        self.start_ns: int | None = None
-        self.period_ns = seconds_to_ns(float(p["publish_period"]))  # type: ignore[arg-type]
-        self.ahead_ns = -1
-        self.last_clock_ns = -1
-        if p["timing_mode"] == "lockstep":
-            self.create_subscription(ClockMsg, "/clock", self.on_clock, clock_qos())
-        else:
-            self.create_timer(float(p["publish_period"]), self.on_timer)  # type: ignore[arg-type]
+        self.block_start = -1
+        self.block: JointSetpoints | None = None
+        self.create_subscription(JointState, "joint_states", self.on_sample, q if self.lockstep else data_qos(1),
+                                 event_callbacks=SubscriptionEventCallbacks(matched=lambda _i: self.check_graph()))
         self.get_logger().info(
             f"{p['path']} path, {p['timing']} timing, duration {self.traj.duration:.3f} s, "
             f"min singularity measures {self.traj.measures.parallel.min():.3f} (parallel), "
             f"{self.traj.measures.serial.min():.3f} (serial)")
 
-    def on_clock(self, msg: ClockMsg) -> None:
-        """Stream one period ahead: the setpoint for the next tick is on the wire before that tick's
-        sample, so the controller never waits for this node (the current one only if it was not sent:
-        the first tick, or a resent sample nobody answered)."""
-        ns = from_stamp(msg.clock)
+    def check_graph(self) -> None:
+        names = [f"{i.node_namespace.rstrip('/')}/{i.node_name}" for i in self.get_publishers_info_by_topic(SAMPLES)]
+        if self.guard.update(names) and self.guard.foreign:
+            self.get_logger().error(self.guard.describe())
+
+    def on_sample(self, msg: JointState) -> None:
+        stamp = stamp_ns(msg)
+        if self.guard.foreign:
+            self.ledger.refuse(SAMPLES, "foreign publisher")
+            return
+        if self.lockstep and stamp % self.period_ns:
+            self.ledger.refuse(SAMPLES, "implausible")
+            return
         if self.pub_sp.get_subscription_count() < self.min_subscribers:
             return  # not wired yet: the plant resends its first sample until it is answered
-        if ns != self.ahead_ns or ns == self.last_clock_ns:
-            self.publish(ns, ns_to_seconds(ns))
-        self.last_clock_ns = ns
-        self.ahead_ns = ns + self.period_ns
-        self.publish(self.ahead_ns, ns_to_seconds(self.ahead_ns))
+        for ns in self.schedule.on_sample(stamp):
+            self.publish(ns)
 
-    def on_timer(self) -> None:
-        now = self.get_clock().now().nanoseconds
-        if self.start_ns is None:
-            if self.count_publishers("joint_states") == 0:
-                self.publish(now, 0.0)  # hold the start point until the plant runs
-                return
-            self.start_ns = now
-        self.publish(now, ns_to_seconds(now - self.start_ns))
+    def setpoints(self, i: int) -> tuple[int, JointSetpoints]:
+        """The block holding sample index i (on the grid from the path's start) and i's row in it."""
+        start = i - i % BLOCK
+        if start != self.block_start or self.block is None:
+            # t_i = i T from integer nanoseconds: the times the offline runner reads off the same stamps.
+            self.block = self.traj.sample_many(np.arange(start, start + BLOCK) * self.period_ns / 1e9)
+            self.block_start = start
+        return i - start, self.block
 
-    def publish(self, ns: int, t: float) -> None:
-        sp = self.traj.sample(t)
-        self.pub_sp.publish(joint_point(ns, self.names, sp.q, sp.qd, sp.qdd))
-        self.pub_pose.publish(pose_stamped(ns, sp.pose))
-        self.published["joint_setpoint"] += 1
-        self.published["desired_pose"] += 1
+    def publish(self, ns: int) -> None:
+        offset = ns - (self.schedule.start_ns or 0)
+        if offset % self.period_ns == 0 and offset >= 0:
+            row, sp = self.setpoints(offset // self.period_ns)
+            q, qd, qdd, pose, t = sp.q[row], sp.qd[row], sp.qdd[row], sp.pose[row], float(sp.t[row])
+        else:  # a sample off the grid (a realtime plant that restarted): evaluate it directly
+            t = self.schedule.path_time(ns)
+            one = self.traj.sample(t)
+            q, qd, qdd, pose = one.q, one.qd, one.qdd, one.pose
+        self.pub_sp.publish(self.out_sp.fill(ns, q, qd, qdd))
+        self.pub_pose.publish(self.out_pose.fill(ns, pose))
+        self.published["/joint_setpoint"] += 1
+        self.published["/desired_pose"] += 1
         if not self.announced and self.traj.done(t):
             self.announced = True
             self.pub_done.publish(Bool(data=True))
-            self.published["trajectory_done"] += 1
+            self.published["/trajectory_done"] += 1
             self.get_logger().info(f"path complete at t = {t:.6f} s")
 
     def on_shutdown(self) -> None:
-        summary = {"node": "trajectory_node", "done": self.announced, "published": self.published}
+        summary = {"node": "trajectory_node", "done": self.announced, "ledger": self.ledger.summary(),
+                   "published": self.published}
         self.get_logger().info(f"exit: {json.dumps(summary)}")
         if self.stats_file:
             Path(self.stats_file).write_text(json.dumps(summary, indent=2))
