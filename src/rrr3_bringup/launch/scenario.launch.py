@@ -39,7 +39,6 @@ def _start(context: LaunchContext) -> list:
     scratch = Path(tempfile.gettempdir()) / f"rrr3_launch_{os.getpid()}"  # used only when not recording
     plan = loop_launch({name: context.launch_configurations[name] for name in ARGUMENTS}, scratch)
     params = plan.params_path
-    params.parent.mkdir(parents=True, exist_ok=True)
     params.write_text(plan.params_yaml)
     if plan.composed:
         procs = [Node(package="rrr3_bringup", executable="loop_container", arguments=["--nodes", ",".join(plan.nodes)],

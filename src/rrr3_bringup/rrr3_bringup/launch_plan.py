@@ -73,7 +73,8 @@ def _samples(text: str, setup: ScenarioSetup) -> int | None:
 
 def loop_launch(args: dict[str, str], folder: Path) -> LoopLaunch:
     """The launch for these launch arguments (missing ones take their ARGUMENTS default); the parameter
-    file and the nodes' exit summaries go beside the recording, or into `folder` when there is none."""
+    file and the nodes' exit summaries go beside the recording, or into `folder` when there is none
+    (created here: the parameters name files in it, which validation checks can be written)."""
     unknown = sorted(set(args) - set(ARGUMENTS))
     if unknown:
         raise ValueError(f"unknown launch argument(s) {', '.join(unknown)} (known: {', '.join(ARGUMENTS)})")
@@ -94,6 +95,7 @@ def loop_launch(args: dict[str, str], folder: Path) -> LoopLaunch:
     own_controller = not _flag("controller_node", a["controller_node"])
     n_samples = _samples(a["duration"], setup)
     folder = record.parent if record is not None else folder
+    folder.mkdir(parents=True, exist_ok=True)
     # The runner's parameters for this run (a controller of your own takes controller_node's place as
     # the reader every writer waits for).
     params = run_parameters(sc, a["mode"], n_samples or 1, folder, "composed" if composed else "separate", record)
