@@ -8,7 +8,7 @@ so the ROS run can be checked against it to 1e-9 rad.
 
 from __future__ import annotations
 
-from collections.abc import Mapping, Sequence
+from collections.abc import Callable, Mapping, Sequence
 from dataclasses import dataclass
 from pathlib import Path
 from typing import Any
@@ -94,14 +94,17 @@ _SAMPLED = ("q", "qd", "effort", "acceleration", "pose", "tau_cmd", "disturbance
             "tau_applied")
 
 
-def run_offline(setup: ScenarioSetup, n_samples: int | None = None) -> RunData:
+def run_offline(setup: ScenarioSetup, n_samples: int | None = None,
+                controller: Callable[[ControllerConfig], Any] | None = None) -> RunData:
     """Close the loop for `n_samples` control periods (default: the whole trajectory).
 
     A run that reaches the singularity margin stops there: status 'singular', the message names the time.
+    `controller` builds another control law from the config (JointController's `step` interface): the
+    estimated-IN laws of rrr3_control.inertia_estimation, offline only.
     """
     n = setup.n_samples if n_samples is None else n_samples
     plant = setup.plant.make_plant()
-    ctrl = JointController(setup.controller)
+    ctrl = JointController(setup.controller) if controller is None else controller(setup.controller)
     period = setup.plant.config.control_period
     # Setpoints for every sample in one vectorised call, at the times trajectory_node reads from the
     # /clock stamps (t_k = k * period, through the nanosecond wire format).
