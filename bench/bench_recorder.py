@@ -82,6 +82,7 @@ def run_rate(rate: float, seconds: float, workdir: Path) -> tuple[int, float, in
         rec.stop()
     with open_recording(out) as bag:
         recorded = bag.count("/bench")
+        print(bag.custom_data(), flush=True)
     return int(match.group(1)), float(match.group(2)), recorded
 
 

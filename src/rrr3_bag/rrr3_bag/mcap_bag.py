@@ -7,16 +7,22 @@ No rclpy. What the writer puts in the file, as rosbag2_storage_mcap does:
   ``cdr``, channel metadata ``offered_qos_profiles`` (the publishers' QoS as rosbag2's YAML) and
   ``topic_type_hash`` (RIHS01);
 * a metadata record ``rosbag2`` with key ``serialized_metadata`` (rosbag2's BagMetadata YAML,
-  version 9) once at open and once, with the final counts and times, at close;
+  version 9) once at open and once, with the final counts, times and ``custom_data``, at close;
 * uncompressed chunks, then on close the summary (schemas, channels, statistics, indexes) and
-  the footer. Unlike rosbag2 the chunks carry a CRC, so damage is detected, not decoded.
+  the footer. Unlike rosbag2 the chunks and the summary carry a CRC, so damage is detected, not
+  decoded.
 
 Flush bound: a chunk is closed and handed to the OS when it holds ``chunk_size`` bytes of
 message data or when its first message is ``flush_period_s`` old (checked on every ``write`` and
 on every ``flush_if_due`` call). A writer killed with SIGKILL therefore loses only the open chunk:
 fewer than ``chunk_size`` bytes plus one message, received within the last ``flush_period_s``
 (plus the interval between ``flush_if_due`` calls when messages stop arriving). The file then
-has no footer; :mod:`rrr3_bag.recover` rebuilds a complete file from the rest.
+has no footer; :mod:`rrr3_bag.recover` rebuilds a complete file from the rest. A failed write
+(disk full) raises :class:`RecordingIOError` and leaves the file in that same recoverable state.
+
+The reader (:func:`open_recording`) is rosbags' AnyReader for indexing and decoding, plus the
+mcap library's reader for what AnyReader does not expose (publish times, channel metadata, the
+rosbag2 metadata record).
 """
 
 from __future__ import annotations
@@ -28,20 +34,20 @@ import re
 import struct
 import sys
 import time
+import zlib
 from collections.abc import Callable, Iterator, Mapping, Sequence
+from contextlib import contextmanager, suppress
 from dataclasses import dataclass
 from pathlib import Path
-from types import TracebackType
-from typing import Any, BinaryIO, NamedTuple
+from typing import Any, BinaryIO, NamedTuple, Self
 
 import mcap
 import yaml
-from mcap.exceptions import McapError
 from mcap.reader import SeekingReader
 from mcap.records import Channel, Schema
 from mcap.stream_reader import CRCValidationError
 from mcap.writer import CompressionType, IndexType, Writer
-from mcap_ros2.decoder import DecoderFactory
+from rosbags.highlevel import AnyReader
 
 from rrr3_bag import ros_schema
 
@@ -56,6 +62,7 @@ MAGIC = b"\x89MCAP0\r\n"
 # Footer record: opcode 0x02, content length 20, then the magic.
 FOOTER_PREFIX = b"\x02" + struct.pack("<Q", 20)
 FOOTER_AND_MAGIC_SIZE = 1 + 8 + 20 + len(MAGIC)
+FOOTER_FIELDS = struct.Struct("<QQI")  # summary start, summary offset start, summary CRC
 INFINITE_NS = 2**63 - 1  # RMW_DURATION_INFINITE and rosbag2's "no message yet" start time
 CHUNK_SIZE = 1024 * 1024
 FLUSH_PERIOD_S = 0.5
@@ -79,6 +86,23 @@ class RecordingError(ValueError):
 
 class MissingTopicError(RecordingError):
     """The recording has no such topic."""
+
+
+class RecordingIOError(BagWriteError):
+    """The file could not be written (disk full, file size limit, I/O error); what was flushed stays."""
+
+
+class ClosesOnExit:
+    """``with obj:`` closes it: the one context-manager protocol of the writer and the reader."""
+
+    def close(self) -> object:
+        raise NotImplementedError
+
+    def __enter__(self) -> Self:
+        return self
+
+    def __exit__(self, *_exc: object) -> None:
+        self.close()
 
 
 # --- QoS profiles in rosbag2's YAML ------------------------------------------------------------
@@ -269,7 +293,7 @@ class _OpenChunk:
     since: float | None = None  # clock time of its first message
 
 
-class Rosbag2McapWriter:
+class Rosbag2McapWriter(ClosesOnExit):
     """Write raw CDR messages to ``path`` (``*.mcap``) as a rosbag2 MCAP recording.
 
     ``add_topic`` before the first ``write`` on a topic; ``close`` (or leaving a ``with`` block)
@@ -310,7 +334,8 @@ class Rosbag2McapWriter:
         self._span = _Span()
         self._chunk = _OpenChunk()
         self._closed = False
-        self.path.parent.mkdir(parents=True, exist_ok=True)
+        if not self.path.parent.is_dir():
+            raise BagWriteError(f"cannot create recording {self.path}: folder {self.path.parent} does not exist")
         try:
             self._file: BinaryIO = open(self.path, "wb")
         except OSError as exc:
@@ -323,9 +348,27 @@ class Rosbag2McapWriter:
             index_types=IndexType.ALL,
             enable_crcs=True,
         )
-        self._writer.start(profile=PROFILE, library=LIBRARY)
-        self._write_metadata()
-        self._file.flush()
+        with self._io():
+            self._writer.start(profile=PROFILE, library=LIBRARY)
+            self._write_metadata()
+            self._file.flush()
+
+    @contextmanager
+    def _io(self) -> Iterator[None]:
+        """A failed write (disk full, RLIMIT_FSIZE, I/O error) ends the recording as it stands on disk.
+
+        The file is closed without a footer: its complete chunks stay recoverable.
+        """
+        try:
+            yield
+        except OSError as exc:
+            self._closed = True
+            with suppress(OSError):
+                self._file.close()
+            raise RecordingIOError(
+                f"cannot write recording {self.path}: {exc.strerror or exc}; the chunks already on disk "
+                f"can be salvaged with `{RECOVER_HINT} {self.path} OUT.mcap`"
+            ) from None
 
     # rosbag2 registers a topic once; a second call with the same type is a no-op.
     def add_topic(
@@ -408,7 +451,8 @@ class Rosbag2McapWriter:
     def flush(self) -> None:
         """Close the open chunk and hand everything written so far to the OS."""
         self._check_open()
-        self._writer.flush()
+        with self._io():
+            self._writer.flush()
         self._chunk = _OpenChunk()
 
     @property
@@ -427,23 +471,17 @@ class Rosbag2McapWriter:
     def close(self) -> dict[str, int]:
         """Final metadata, summary and footer; returns :attr:`counts`. Safe to call twice."""
         if not self._closed:
-            self._writer.flush()
-            self._write_metadata()
-            self._writer.finish()
-            self._file.close()
+            with self._io():
+                self._writer.flush()
+                self._write_metadata()
+                self._writer.finish()
+                self._file.close()
             self._closed = True
         return self.counts
 
-    def __enter__(self) -> Rosbag2McapWriter:
-        return self
-
-    def __exit__(
-        self,
-        exc_type: type[BaseException] | None,
-        exc: BaseException | None,
-        tb: TracebackType | None,
-    ) -> None:
-        self.close()
+    def set_custom_data(self, items: Mapping[str, str]) -> None:
+        """Add or replace ``custom_data`` entries; they go into the final metadata at close."""
+        self._custom.update({str(k): str(v) for k, v in items.items()})
 
     def _check_open(self) -> None:
         if self._closed:
@@ -505,7 +543,7 @@ def _recover_hint(path: Path) -> str:
 
 
 def check_mcap_file(path: Path) -> None:
-    """RecordingError unless ``path`` is an MCAP file with both magics and a footer."""
+    """RecordingError unless ``path`` is an MCAP file with both magics, a footer and an intact summary."""
     if not path.exists():
         raise RecordingError(f"recording not found: {path}")
     if not path.is_file():
@@ -520,38 +558,69 @@ def check_mcap_file(path: Path) -> None:
             raise RecordingError(f"{path} is truncated ({size} bytes, no footer); {_recover_hint(path)}")
         f.seek(-FOOTER_AND_MAGIC_SIZE, io.SEEK_END)
         tail = f.read()
-    if tail[-len(MAGIC):] != MAGIC or not tail.startswith(FOOTER_PREFIX):
-        raise RecordingError(
-            f"{path} is truncated (no MCAP footer: the writer was killed or the copy is "
-            f"incomplete); {_recover_hint(path)}"
-        )
+        if tail[-len(MAGIC):] != MAGIC or not tail.startswith(FOOTER_PREFIX):
+            raise RecordingError(
+                f"{path} is truncated (no MCAP footer: the writer was killed or the copy is "
+                f"incomplete); {_recover_hint(path)}"
+            )
+        summary_start, _offsets, crc = FOOTER_FIELDS.unpack_from(tail, len(FOOTER_PREFIX))
+        footer_start = size - FOOTER_AND_MAGIC_SIZE
+        if not len(MAGIC) <= summary_start <= footer_start:
+            raise RecordingError(f"{path} is corrupt: its footer points outside the file; {_recover_hint(path)}")
+        if crc and summary_start:
+            # The footer's CRC covers the summary and the footer up to the CRC itself (MCAP spec);
+            # neither mcap's nor rosbags' reader checks it, and a damaged schema there decodes wrongly.
+            f.seek(summary_start)
+            covered = f.read(footer_start - summary_start) + tail[:len(FOOTER_PREFIX) + 16]
+            if zlib.crc32(covered) != crc:
+                raise RecordingError(
+                    f"{path} is corrupt: its summary section fails its CRC; {_recover_hint(path)}")
 
 
-class Recording:
-    """A complete rosbag2 MCAP recording opened for reading (see :func:`open_recording`)."""
+class Recording(ClosesOnExit):
+    """A complete rosbag2 MCAP recording opened for reading (see :func:`open_recording`).
+
+    rosbags' AnyReader indexes the file and decodes messages with the definitions stored in it; the
+    mcap reader gives what AnyReader does not expose: publish times, channel metadata (QoS offers,
+    type hashes) and the rosbag2 metadata record. Any failure of either on a damaged file is a
+    RecordingError naming the file.
+    """
 
     def __init__(self, path: Path) -> None:
         self.path = path
+        check_mcap_file(path)
         self._file = open(path, "rb")
         try:
-            self._reader = SeekingReader(
-                self._file, validate_crcs=True, decoder_factories=[DecoderFactory()]
-            )
-            header = self._reader.get_header()
-            summary = self._reader.get_summary()
-        except (McapError, struct.error, ValueError, EOFError) as exc:
+            with self._reading():
+                self._mcap = SeekingReader(self._file, validate_crcs=True)
+                header = self._mcap.get_header()
+                summary = self._mcap.get_summary()
+                if header.profile != PROFILE:
+                    raise RecordingError(f"{path} has MCAP profile {header.profile!r}, not {PROFILE!r}")
+                if summary is None or summary.statistics is None:
+                    raise RecordingError(f"{path} has no summary statistics; {_recover_hint(path)}")
+                self._any = AnyReader([path])
+                self._any.open()
+        except BaseException:
             self._file.close()
-            raise RecordingError(f"{path} is corrupt: {exc}") from None
-        if header.profile != PROFILE:
-            self._file.close()
-            raise RecordingError(f"{path} has MCAP profile {header.profile!r}, not {PROFILE!r}")
-        if summary is None or summary.statistics is None:
-            self._file.close()
-            raise RecordingError(f"{path} has no summary statistics; {_recover_hint(path)}")
+            raise
         self._channels: dict[int, Channel] = dict(summary.channels)
         self._schemas: dict[int, Schema] = dict(summary.schemas)
         self._counts = dict(summary.statistics.channel_message_counts)
-        self._summary = summary
+        self._connections = {c.topic: c for c in self._any.connections}
+
+    @contextmanager
+    def _reading(self) -> Iterator[None]:
+        """Every failure of the reading libraries on this file becomes one RecordingError line."""
+        try:
+            yield
+        except RecordingError:
+            raise
+        except CRCValidationError as exc:
+            raise RecordingError(f"{self.path} is corrupt: {_one_line(exc)}") from None
+        except Exception as exc:  # the file is untrusted input: whatever a library trips on, name the file
+            raise RecordingError(
+                f"{self.path} is corrupt or undecodable ({type(exc).__name__}: {_one_line(exc)})") from None
 
     def topics(self) -> dict[str, str]:
         """Topic name -> message type (``package/msg/Type``)."""
@@ -578,67 +647,75 @@ class Recording:
     def message_count(self) -> int:
         return sum(self._counts.values())
 
+    def _channel(self, topic: str) -> Channel:
+        return self._channels[self._channel_ids(topic)[0]]
+
     def offered_qos(self, topic: str) -> list[OfferedQos]:
         """The publishers' QoS offers recorded for ``topic``."""
-        channel = self._channels[self._channel_ids(topic)[0]]
-        return parse_qos_profiles(channel.metadata.get("offered_qos_profiles", ""))
+        return parse_qos_profiles(self._channel(topic).metadata.get("offered_qos_profiles", ""))
 
     def type_hash(self, topic: str) -> str:
-        return self._channels[self._channel_ids(topic)[0]].metadata.get("topic_type_hash", "")
+        return self._channel(topic).metadata.get("topic_type_hash", "")
 
     def schema_text(self, topic: str) -> str:
-        channel = self._channels[self._channel_ids(topic)[0]]
-        return self._schemas[channel.schema_id].data.decode("utf-8")
+        with self._reading():
+            return self._schemas[self._channel(topic).schema_id].data.decode("utf-8")
 
     def bag_metadata(self) -> dict[str, Any]:
         """The last ``rosbag2`` metadata record, parsed (rosbag2's BagMetadata fields)."""
-        found: dict[str, Any] | None = None
-        for record in self._guard(self._reader.iter_metadata()):
-            if record.name == METADATA_NAME and METADATA_KEY in record.metadata:
-                found = yaml.safe_load(record.metadata[METADATA_KEY])
-        if found is None:
+        found: Any = None
+        with self._reading():
+            for record in self._mcap.iter_metadata():
+                if record.name == METADATA_NAME and METADATA_KEY in record.metadata:
+                    found = yaml.safe_load(record.metadata[METADATA_KEY])
+        if not isinstance(found, dict):
             raise RecordingError(f"{self.path} has no rosbag2 metadata record")
         return found
 
+    def custom_data(self) -> dict[str, str]:
+        """rosbag2's ``custom_data`` (what the recorder was given, and its loss accounting)."""
+        custom = self.bag_metadata().get("custom_data")
+        return {str(k): str(v) for k, v in custom.items()} if isinstance(custom, dict) else {}
+
+    def decoded(self, topics: Sequence[str]) -> Iterator[tuple[str, int, Any]]:
+        """``(topic, log_time_ns, decoded message)`` of all ``topics`` in one pass, in log-time order.
+
+        The fast path for analysis (rosbags reads and decodes; no publish time).
+        """
+        for topic in topics:
+            self._channel_ids(topic)
+        connections = [self._connections[t] for t in topics]
+        with self._reading():
+            for conn, log_ns, raw in self._any.messages(connections=connections):
+                yield conn.topic, log_ns, self._any.deserialize(raw, conn.msgtype)
+
     def messages(self, topic: str) -> Iterator[tuple[int, int, Any]]:
         """``(log_time_ns, publish_time_ns, decoded message)`` on ``topic`` in log-time order."""
-        self._channel_ids(topic)
-        for item in self._guard(self._reader.iter_decoded_messages(topics=[topic])):
-            yield item.message.log_time, item.message.publish_time, item.decoded_message
+        msgtype = self._connections[topic].msgtype if topic in self._connections else ""
+        for raw in self.raw_messages([topic]):
+            with self._reading():
+                msg = self._any.deserialize(raw.data, msgtype)
+            yield raw.log_time_ns, raw.publish_time_ns, msg
 
     def raw_messages(self, topics: Sequence[str] | None = None) -> Iterator[RawMessage]:
         """All messages (or those on ``topics``) undecoded, in log-time order."""
         for topic in topics or ():
             self._channel_ids(topic)
         selected = list(topics) if topics else None
-        for _schema, channel, message in self._guard(self._reader.iter_messages(topics=selected)):
-            yield RawMessage(channel.topic, message.log_time, message.publish_time, message.data)
-
-    def _guard(self, items: Iterator[Any]) -> Iterator[Any]:
-        try:
-            yield from items
-        except CRCValidationError as exc:
-            raise RecordingError(f"{self.path} is corrupt: {exc}") from None
-        except (McapError, struct.error, EOFError, UnicodeDecodeError, IndexError) as exc:
-            raise RecordingError(f"{self.path} is corrupt or undecodable: {exc}") from None
+        with self._reading():
+            for _schema, channel, message in self._mcap.iter_messages(topics=selected):
+                yield RawMessage(channel.topic, message.log_time, message.publish_time, message.data)
 
     def close(self) -> None:
+        with suppress(Exception):
+            self._any.close()
         self._file.close()
 
-    def __enter__(self) -> Recording:
-        return self
 
-    def __exit__(
-        self,
-        exc_type: type[BaseException] | None,
-        exc: BaseException | None,
-        tb: TracebackType | None,
-    ) -> None:
-        self.close()
+def _one_line(exc: BaseException) -> str:
+    return " ".join(str(exc).split()) or type(exc).__name__
 
 
 def open_recording(path: Path | str) -> Recording:
     """Open a complete recording; RecordingError says what is wrong with an unusable one."""
-    p = Path(path)
-    check_mcap_file(p)
-    return Recording(p)
+    return Recording(Path(path))

@@ -2,54 +2,97 @@
 
 ``ros2 run rrr3_bag recorder_node --ros-args -p output:=run.mcap [-p topics:="[...]"]``
 
-Parameters: ``output`` (path ending in .mcap, must not exist unless ``overwrite``); ``topics``
-(names to record; empty = every non-hidden topic, the graph re-checked every
+Parameters (:data:`RECORDER_PARAMS`, with ranges; an unknown one or a bad value exits 2 naming it):
+``output`` (path ending in .mcap in an existing folder; must not exist unless ``overwrite``);
+``topics`` (names to record; empty = every non-hidden topic, the graph re-checked every
 ``discovery_period_s``); ``flush_period_s`` and ``chunk_size`` (the flush bound below);
-``queue_depth`` (subscription keep-last depth); ``custom_data`` ("key=value" strings stored in
-the rosbag2 metadata); ``use_sim_time`` (log times then follow ``/clock``, 0 before its first
-message).
+``queue_depth`` (each subscription's keep-last history); ``drain_period_s``; ``custom_data``
+("key=value" strings stored in the rosbag2 metadata); ``publish_time`` (``source``: the DDS
+source timestamp, ``receive``: the log time); ``max_message_size`` (bytes; larger messages are
+counted, not written).
 
-Each topic is subscribed raw with the publishers' type and a QoS that matches all their offers
-(as ``ros2 bag record`` does); the offers themselves go into the file. Log time = receive time
-on the node clock, publish time = the DDS source timestamp. A callback also takes what else is
-queued on its topic (up to ``TAKE_BATCH``): the executor round per message was the bottleneck
-(bench/bench_recorder.py: zero loss up to ~2 k msg/s before, ~12 k msg/s after).
+QoS and loss. Each topic is subscribed raw with the publishers' type, reliable (if every offer is)
+and keep-last ``queue_depth`` (default 10 000 samples, seconds of the loop's traffic). Reliable
+lets DDS repair a short hiccup from the publishers' own history; keep-last (not keep-all) means the
+recorder accepts and acknowledges whatever arrives and so never holds a publisher back: what it
+cannot keep up with is dropped from its own history, not queued in the loop. Measured
+(bench/bench_recorder.py --stall): five reliable keep-last-100 publishers at 3 kHz keep their
+rate and their publish() times while this recorder is stopped for 2 s; the messages it missed
+are the gaps in each publisher's sequence numbers, counted per topic (:mod:`rrr3_bag.session`),
+logged at shutdown and stored in the file's ``custom_data``.
 
-Stop with one SIGINT or SIGTERM: the recorder takes what is still queued in its subscriptions,
-writes the footer and logs the per-topic counts. Loss bound on SIGKILL (or power cut after the OS
-flushed): only the open chunk is lost, i.e. the messages received in the last
-``1.5 * flush_period_s`` (the writer closes a chunk once its first message is ``flush_period_s``
-old, checked on each message and every ``flush_period_s / 2``), and fewer than ``chunk_size``
-bytes of them; ``python -m rrr3_bag.recover`` turns the rest into a complete file.
+Taking messages. The subscriptions live on a hidden helper node (``_<name>_reader``) that no
+executor spins; a timer on this node takes everything queued every ``drain_period_s`` with the
+message info (log time = the DDS reception time, publish time = the source time). So the
+recorder is woken a few hundred times a second instead of once per message (the executor round
+per message capped it at ~12-16 k msg/s), and it runs the same under the SingleThreadedExecutor
+and rclpy's EventsExecutor, whose subscription callbacks cannot take the message info.
+
+Stop with one SIGINT or SIGTERM: the recorder takes what is still queued, writes the footer and
+logs the per-topic counts and losses. Loss bound on SIGKILL (or power cut after the OS flushed):
+only the open chunk is lost, i.e. the messages received in the last ``flush_period_s`` plus
+``drain_period_s``, and fewer than ``chunk_size`` bytes of them; ``python -m rrr3_bag.recover``
+turns the rest into a complete file. A failed write (disk full) logs one line naming the file,
+stops recording and exits 1, leaving the chunks already written recoverable the same way.
 """
 
 from __future__ import annotations
 
 import importlib
 import sys
+import time
+from dataclasses import dataclass
 from pathlib import Path
 from typing import Any
 
-from rcl_interfaces.msg import ParameterDescriptor
 from rclpy.clock import Clock, ClockType
-from rclpy.parameter import Parameter
-from rclpy.qos import HistoryPolicy, QoSProfile, ReliabilityPolicy
+from rclpy.node import Node
+from rclpy.qos import QoSProfile
 from rclpy.subscription import Subscription
 from rclpy.topic_or_service_is_hidden import topic_or_service_is_hidden
-from rrr3_ros.node_main import RunnableNode, run_node
+from rrr3_ros.node_main import EXIT_CALLBACK_ERROR, RunnableNode, run_node
+from rrr3_ros.param_spec import ParamSpec
+from rrr3_ros.params import declare_params
 from rrr3_ros.qos import adapt_request_to_offers
 
 from rrr3_bag.mcap_bag import (
     CHUNK_SIZE,
     FLUSH_PERIOD_S,
     INFINITE_NS,
+    BagWriteError,
     OfferedQos,
+    RecordingIOError,
     Rosbag2McapWriter,
 )
+from rrr3_bag.session import PUBLISH_TIMES, RecordingSession
 
-DISCOVERY_PERIOD_S = 0.5
-QUEUE_DEPTH = 1000
-TAKE_BATCH = 100  # messages taken per callback beyond the one the executor delivered
+QUEUE_DEPTH = 10_000
+MAX_MESSAGE_SIZE = 1 << 20  # 1 MiB: a MarkerArray of the mechanism is a few kB
+
+
+@dataclass(frozen=True)
+class StringList(ParamSpec):
+    """A string-array parameter whose default may be empty (ParamSpec types arrays by their elements)."""
+
+    @property
+    def kind(self) -> str:
+        return "str[]"
+
+
+RECORDER_PARAMS = (
+    ParamSpec("output", "", "recording to write (*.mcap, in an existing folder)"),
+    StringList("topics", [], "topics to record; empty: every non-hidden topic"),
+    ParamSpec("overwrite", False, "replace an existing output file"),
+    ParamSpec("flush_period_s", FLUSH_PERIOD_S, "max age of the open chunk [s]", min=0.01, max=60.0),
+    ParamSpec("chunk_size", CHUNK_SIZE, "max chunk size [bytes]", min=1, max=1 << 30),
+    ParamSpec("discovery_period_s", 0.5, "graph check while topics are missing [s]", min=0.01, max=60.0),
+    ParamSpec("drain_period_s", 0.005, "how often queued messages are taken [s]", min=0.0005, max=1.0),
+    ParamSpec("queue_depth", QUEUE_DEPTH, "keep-last history of each subscription", min=1, max=10_000_000),
+    StringList("custom_data", [], "key=value entries for the rosbag2 metadata"),
+    ParamSpec("publish_time", "source", "publish time: DDS source stamp or the log time", choices=PUBLISH_TIMES),
+    ParamSpec("max_message_size", MAX_MESSAGE_SIZE, "larger messages are counted, not recorded [bytes]",
+              min=1, max=(1 << 31) - 1),
+)
 
 
 def offered_qos(profile: QoSProfile) -> OfferedQos:
@@ -91,49 +134,71 @@ def parse_custom_data(items: list[str]) -> dict[str, str]:
     return out
 
 
+def output_path(text: str, overwrite: bool) -> Path:
+    """The recording to create; ValueError (naming parameter 'output') unless it can be."""
+    if not text:
+        raise ValueError("parameter 'output' is required (path of the .mcap to write)")
+    path = Path(text).expanduser()
+    if path.suffix != ".mcap":
+        raise ValueError(f"parameter 'output': {path} must end in .mcap")
+    if not path.parent.is_dir():
+        raise ValueError(f"parameter 'output': folder {path.parent} does not exist")
+    if path.exists() and not overwrite:
+        raise ValueError(f"parameter 'output': {path} already exists (set 'overwrite' to replace it)")
+    return path
+
+
+@dataclass(frozen=True)
+class RecorderConfig:
+    """The validated parameters, typed (field names are the parameter names)."""
+
+    output: str
+    topics: list[str]
+    overwrite: bool
+    flush_period_s: float
+    chunk_size: int
+    discovery_period_s: float
+    drain_period_s: float
+    queue_depth: int
+    custom_data: list[str]
+    publish_time: str
+    max_message_size: int
+
+
 class RecorderNode(RunnableNode):
-    def __init__(self) -> None:
-        super().__init__("recorder")
-        output = self._param("output", "", "recording to write (*.mcap)")
-        topics = self._param(
-            "topics", Parameter.Type.STRING_ARRAY, "topics to record; empty: all") or []
-        flush_period_s = self._param("flush_period_s", FLUSH_PERIOD_S, "max chunk age [s]")
-        chunk_size = self._param("chunk_size", CHUNK_SIZE, "max chunk size [bytes]")
-        discovery_s = self._param("discovery_period_s", DISCOVERY_PERIOD_S, "graph check [s]")
-        self._depth = self._param("queue_depth", QUEUE_DEPTH, "subscription queue depth")
-        custom = self._param(
-            "custom_data", Parameter.Type.STRING_ARRAY, "key=value for the metadata") or []
-        overwrite = self._param("overwrite", False, "replace an existing output file")
-        if not output:
-            raise ValueError("parameter 'output' is required (path of the .mcap to write)")
-        for name, value in (("flush_period_s", flush_period_s), ("discovery_period_s", discovery_s)):
-            if not value > 0.0:
-                raise ValueError(f"parameter {name!r} must be > 0 s, got {value}")
-        for name, value in (("chunk_size", chunk_size), ("queue_depth", self._depth)):
-            if value < 1:
-                raise ValueError(f"parameter {name!r} must be >= 1, got {value}")
-        self._wanted = {self.resolve_topic_name(t) for t in topics}
+    """The recorder; ``kwargs`` are rclpy's Node options (e.g. ``parameter_overrides``) for use in-process."""
+
+    def __init__(self, node_name: str = "recorder", **kwargs: Any) -> None:
+        super().__init__(node_name, **kwargs)
+        c = RecorderConfig(**declare_params(self, RECORDER_PARAMS))
+        path = output_path(c.output, c.overwrite)
+        custom = parse_custom_data(c.custom_data)
+        self._depth = c.queue_depth
+        self._wanted = {self.resolve_topic_name(t) for t in c.topics}
         self._subs: dict[str, Subscription] = {}
         self._skipped: set[str] = set()
-        self._writer = Rosbag2McapWriter(
-            Path(output).expanduser(),
-            chunk_size=chunk_size,
-            flush_period_s=flush_period_s,
-            custom_data=parse_custom_data(list(custom)),
-            overwrite=overwrite,
-        )
-        self.get_logger().info(
-            f"recording {', '.join(sorted(self._wanted)) or 'all topics'} to {self._writer.path}")
+        try:
+            writer = Rosbag2McapWriter(path, chunk_size=c.chunk_size, flush_period_s=c.flush_period_s,
+                                       custom_data=custom, overwrite=c.overwrite)
+        except BagWriteError as exc:
+            raise ValueError(f"parameter 'output': {exc}") from None
+        self._session = RecordingSession(writer, c.max_message_size, c.publish_time)
+        # Subscriptions on a node no executor spins: they are drained by the timer below, never woken
+        # per message. No global arguments: a `__node:=` remap must not rename this one too.
+        self._reader = Node(f"_{self.get_name()}_reader", namespace=self.get_namespace(), context=self.context,
+                            use_global_arguments=False, start_parameter_services=False, enable_rosout=False)
+        self._warned_large: set[str] = set()
+        self.get_logger().info(f"recording {', '.join(sorted(self._wanted)) or 'all topics'} to {path}")
         # Steady clock: with use_sim_time, ROS-time timers would wait for a /clock that may only
         # start once this recorder has subscribed, and the flush bound is in real time.
         steady = Clock(clock_type=ClockType.STEADY_TIME)
-        self._discovery = self.create_timer(discovery_s, self._discover, clock=steady)
+        self._discovery = self.create_timer(c.discovery_period_s, self._discover, clock=steady)
+        self._drain_timer = self.create_timer(c.drain_period_s, self._drain, clock=steady)
         self._discover()
-        self.create_timer(flush_period_s / 2.0, self._writer.flush_if_due, clock=steady)
 
-    def _param(self, name: str, default: Any, description: str) -> Any:
-        descriptor = ParameterDescriptor(description=description, read_only=True)
-        return self.declare_parameter(name, default, descriptor).value
+    @property
+    def path(self) -> Path:
+        return self._session.writer.path
 
     def _discover(self) -> None:
         for name, types in self.get_topic_names_and_types():
@@ -161,71 +226,81 @@ class RecorderNode(RunnableNode):
         try:
             msg_type = message_class(type_name)
             graph_hash = str(infos[0].topic_type_hash)
-            self._writer.add_topic(
-                name,
-                type_name,
-                [offered_qos(i.qos_profile) for i in infos],
-                type_hash=graph_hash if graph_hash.startswith("RIHS01_") else None,
-            )
+            self._session.add_topic(name, type_name, [offered_qos(i.qos_profile) for i in infos], len(infos),
+                                    type_hash=graph_hash if graph_hash.startswith("RIHS01_") else None)
         except ValueError as exc:  # type or its interface files not installed
             self._skip(name, str(exc))
             return
         qos = adapt_request_to_offers([i.qos_profile for i in infos], self._depth)
-        if qos.reliability == ReliabilityPolicy.RELIABLE:
-            # Keep all: DDS acknowledges a sample once it is in this reader's history, so a keep-last
-            # history would drop the oldest when the recorder falls behind a fast lockstep loop; with
-            # keep-all the backlog waits here (memory) and is written, to the last message.
-            qos.history = HistoryPolicy.KEEP_ALL
-        self._subs[name] = self.create_subscription(
-            msg_type, name, lambda data, info, topic=name: self._on_message(topic, data, info),
-            qos, raw=True,
-        )
+        self._subs[name] = self._reader.create_subscription(msg_type, name, _never_called, qos, raw=True)
         self.get_logger().info(f"recording {name} [{type_name}]")
 
-    def _record(self, topic: str, data: bytes, info: dict[str, Any]) -> None:
-        now_ns = self.get_clock().now().nanoseconds
-        self._writer.write(topic, data, now_ns, int(info.get("source_timestamp") or now_ns))
-
-    def _on_message(self, topic: str, data: bytes, info: dict[str, Any]) -> None:
-        self._record(topic, data, info)
-        # Take what else is queued right here: one executor round per message costs more than
-        # recording it, and caps the rate the recorder keeps up with.
-        self._take_queued(topic, TAKE_BATCH)
-
-    def _take_queued(self, topic: str, limit: int) -> int:
-        """Record up to ``limit`` messages waiting in ``topic``'s subscription; how many."""
-        sub = self._subs[topic]
-        for taken in range(limit):
-            with sub.handle:
+    def _take(self, topic: str, sub: Subscription, limit: int) -> int:
+        """Record up to ``limit`` messages queued on ``topic``; how many were taken."""
+        session = self._session
+        with sub.handle:
+            for taken in range(limit):
                 item = sub.handle.take_message(sub.msg_type, True)
-            if item is None:
-                return taken
-            self._record(topic, item[0], item[1])
+                if item is None:
+                    return taken
+                data, info = item
+                received = info.get("received_timestamp") or time.time_ns()
+                if not session.record(topic, data, received, info.get("source_timestamp") or received,
+                                      info.get("publication_sequence_number")):
+                    self._warn_large(topic, len(data))
         return limit
 
-    def _drain(self) -> int:
-        """Record what is still queued in all subscriptions; number of messages taken."""
+    def _warn_large(self, topic: str, size: int) -> None:
+        if topic not in self._warned_large:
+            self._warned_large.add(topic)
+            self.get_logger().warning(
+                f"not recording messages on {topic} above max_message_size {self._session.max_message_size} "
+                f"bytes (got {size}); they are counted")
+
+    def _drain(self, until_empty: bool = False) -> int:
+        """Take what is queued (one history's worth per topic, or all at shutdown); stop on a write error."""
+        if self._session.writer.closed:
+            return 0
         total = 0
-        for topic in list(self._subs):
-            while (n := self._take_queued(topic, TAKE_BATCH)) == TAKE_BATCH:
+        try:
+            for topic, sub in list(self._subs.items()):
+                while (n := self._take(topic, sub, self._depth)) == self._depth and until_empty:
+                    total += n
                 total += n
-            total += n
+            self._session.writer.flush_if_due()
+        except RecordingIOError as exc:
+            self.get_logger().error(str(exc))
+            self._drain_timer.cancel()
+            self.request_exit(EXIT_CALLBACK_ERROR)
         return total
 
     def on_shutdown(self) -> None:
-        if self._writer.closed:
+        """Take what is still queued, finish the file and log the counts (once)."""
+        if self._session.writer.closed:
             return
-        drained = self._drain()
-        counts = self._writer.close()
+        drained = self._drain(until_empty=True)
+        try:
+            counts = self._session.close()
+        except RecordingIOError as exc:
+            self.get_logger().error(str(exc))
+            self.request_exit(EXIT_CALLBACK_ERROR)
+            return
         listing = ", ".join(f"{t} {n}" for t, n in counts.items()) or "no topics"
         self.get_logger().info(
-            f"recorded {sum(counts.values())} messages to {self._writer.path} "
-            f"({drained} taken at shutdown): {listing}")
+            f"recorded {sum(counts.values())} messages to {self.path} ({drained} taken at shutdown): {listing}")
+        lost = {t: (c.missed, c.too_large) for t, c in self._session.tallies.items() if c.missed or c.too_large}
+        if lost:
+            self.get_logger().warning("not recorded: " + ", ".join(
+                f"{t} {m} missed, {x} too large" for t, (m, x) in lost.items()))
+        self._reader.destroy_node()
+
+
+def _never_called(_msg: object) -> None:
+    """Callback of subscriptions that no executor spins (the drain timer takes their messages)."""
 
 
 def main() -> None:
-    # Pinned: the events executor cannot pass the message info (publish time) to a callback.
-    sys.exit(run_node(RecorderNode, executor="single"))
+    sys.exit(run_node(RecorderNode))
 
 
 if __name__ == "__main__":
