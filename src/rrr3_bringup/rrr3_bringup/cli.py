@@ -16,6 +16,7 @@ from rrr3_bringup.metrics import markdown_table
 from rrr3_bringup.offline import Scenario, load_scenario, run_offline
 from rrr3_bringup.report import write_report
 from rrr3_bringup.run_data import RunData
+from rrr3_bringup.study import register as register_study
 
 
 def _reports(runs: Sequence[RunData], out: Path, title: str) -> str:
@@ -167,6 +168,7 @@ def main(argv: Sequence[str] | None = None) -> int:
     ana.add_argument("--offline", action="store_true", help="compare each run with the offline runner")
     ana.add_argument("--out", default="results/analysis", help="results folder (default results/analysis)")
     ana.set_defaults(func=_analyse)
+    register_study(sub)  # rrr3 study STUDY.yaml (rrr3_bringup.study)
     args = parser.parse_args(argv)
     try:
         return int(args.func(args))
