@@ -27,6 +27,8 @@ KEYS = {
     "numba": "python3-numba",
     "scipy": "python3-scipy",
     "matplotlib": "python3-matplotlib",
+    "pandas": "python3-pandas",
+    "distributed": "python3-distributed",
     "pytest": "python3-pytest",
     "mcap": "python3-mcap-pip",
     "mcap_ros2": "python3-mcap-ros2-support-pip",
