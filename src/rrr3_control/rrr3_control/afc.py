@@ -10,22 +10,17 @@ qdd_m the accelerometer reading. With IN = I, Q* = tau - (tau + tau_d) = -tau_d:
 the command cancels the disturbance. Optionally Q* passes through the first-order low-pass of
 pid.LowPass (y_k = a y_{k-1} + (1 - a) x_k, a = exp(-dt / filter_tau)). The stability
 condition on IN with the one-sample sensor delay is derived in the package README.
+
+Input contract (checked once, by controller_params and the node's message parsing): IN > 0 kg m^2,
+a number or one per joint; dt > 0 s; filter_tau >= 0 s; the measurements float arrays of shape (n,).
 """
 
 from __future__ import annotations
 
+import numpy as np
 from numpy.typing import ArrayLike
 
-from rrr3_control.pid import (
-    FloatArray,
-    LowPass,
-    broadcast_parameter,
-    check_joint_count,
-    check_nonnegative,
-    check_positive,
-    joint_vector,
-    parameter_array,
-)
+from rrr3_control.pid import FloatArray, LowPass
 
 
 class AFC:
@@ -34,12 +29,11 @@ class AFC:
     def __init__(
         self, inertia_estimate: ArrayLike, dt: float, filter_tau: float = 0.0, n: int = 3
     ) -> None:
-        self._n = check_joint_count(n)
-        self._dt = check_positive("dt", dt)
-        self._filter_tau = check_nonnegative("filter_tau", filter_tau)
-        inertia = parameter_array("inertia_estimate", inertia_estimate, positive=True)
-        self._inertia = broadcast_parameter("inertia_estimate", inertia, self._n)
-        self._filter = LowPass(self._filter_tau, self._dt)
+        self._n = n
+        self._dt = dt
+        self._filter_tau = filter_tau
+        self._inertia = np.broadcast_to(np.asarray(inertia_estimate, dtype=float), (n,)).astype(float)
+        self._filter = LowPass(filter_tau, dt)
 
     @property
     def inertia_estimate(self) -> FloatArray:
@@ -58,8 +52,6 @@ class AFC:
         """Forget the filter state; the next estimate starts the filter at its raw value."""
         self._filter.reset()
 
-    def estimate(self, tau_measured: ArrayLike, qdd_measured: ArrayLike) -> FloatArray:
+    def estimate(self, tau_measured: FloatArray, qdd_measured: FloatArray) -> FloatArray:
         """Q*_k (Nm) from the sensed actuator torque (Nm) and sensed acceleration (rad/s^2)."""
-        tau_m = joint_vector("tau_measured", tau_measured, self._n)
-        qdd_m = joint_vector("qdd_measured", qdd_measured, self._n)
-        return self._filter(tau_m - self._inertia * qdd_m)  # eq. 27
+        return self._filter(tau_measured - self._inertia * qdd_measured)  # eq. 27

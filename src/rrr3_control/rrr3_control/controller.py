@@ -9,6 +9,10 @@ Per control period k:
 
 s_k feeds the PID's conditional integration at the next period. Everything the controller
 reads comes from sensors (JointMeasurement); it never sees the true disturbance.
+
+Nothing is checked per period: the configuration comes checked from controller_params (or from the
+caller, who keeps the contract in ControllerConfig's docstring), and the node checks every signal as
+it parses the message. ``step`` costs about what its arithmetic costs (bench/bench_controller.py).
 """
 
 from __future__ import annotations
@@ -20,16 +24,7 @@ import numpy as np
 from numpy.typing import ArrayLike, NDArray
 
 from rrr3_control.afc import AFC
-from rrr3_control.pid import (
-    PID,
-    FloatArray,
-    PIDGains,
-    check_joint_count,
-    check_nonnegative,
-    check_positive,
-    finite_vector,
-    parameter_array,
-)
+from rrr3_control.pid import PID, FloatArray, PIDGains, read_only_array
 
 PAPER_INERTIA_ESTIMATE = 0.05  # IN per joint, kg m^2 (paper Section VI)
 
@@ -52,10 +47,10 @@ def parse_mode(mode: Mode | str) -> Mode:
 
 @dataclass(frozen=True, eq=False)
 class ControllerConfig:
-    """Everything a JointController needs.
+    """Everything a JointController needs (the contract; controller_params checks it for the node).
 
-    inertia_estimate: IN (kg m^2, > 0), a number or one per joint (stored read-only).
-    afc_filter_tau: time constant of the low-pass on Q* (s, 0 = off).
+    gains: a PIDGains. inertia_estimate: IN (kg m^2, > 0), a number or one per joint (stored read-only).
+    afc_filter_tau: time constant of the low-pass on Q* (s, >= 0, 0 = off).
     torque_limit: symmetric per-joint limit on the TOTAL command (Nm, > 0), None = none.
     mode: Mode or its string value. dt: control period (s, > 0).
     """
@@ -68,21 +63,8 @@ class ControllerConfig:
     dt: float
 
     def __post_init__(self) -> None:
-        if not isinstance(self.gains, PIDGains):
-            raise ValueError(
-                f"ControllerConfig.gains must be a PIDGains, got {type(self.gains).__name__}"
-            )
-        inertia = parameter_array(
-            "ControllerConfig.inertia_estimate", self.inertia_estimate, positive=True
-        )
-        object.__setattr__(self, "inertia_estimate", inertia)
-        tau = check_nonnegative("ControllerConfig.afc_filter_tau", self.afc_filter_tau)
-        object.__setattr__(self, "afc_filter_tau", tau)
-        if self.torque_limit is not None:
-            limit = check_positive("ControllerConfig.torque_limit", self.torque_limit)
-            object.__setattr__(self, "torque_limit", limit)
+        object.__setattr__(self, "inertia_estimate", read_only_array(self.inertia_estimate))
         object.__setattr__(self, "mode", parse_mode(self.mode))
-        object.__setattr__(self, "dt", check_positive("ControllerConfig.dt", self.dt))
 
     @classmethod
     def paper(cls, dt: float = 1e-3, mode: Mode | str = Mode.PID_AFC) -> ControllerConfig:
@@ -97,53 +79,33 @@ class ControllerConfig:
         )
 
 
-def _read_only_vectors(obj: object, owner: str, fields: tuple[str, ...]) -> None:
-    """Replace each field of a frozen dataclass by a finite read-only vector of equal length."""
-    length: int | None = None
-    for name in fields:
-        arr = finite_vector(f"{owner}.{name}", getattr(obj, name))
-        if length is not None and arr.size != length:
-            raise ValueError(
-                f"{owner}.{name} has {arr.size} entries but {owner}.{fields[0]} has {length}"
-            )
-        length = arr.size
-        arr.setflags(write=False)
-        object.__setattr__(obj, name, arr)
-
-
-@dataclass(frozen=True, eq=False)
+@dataclass(frozen=True, eq=False, slots=True)
 class JointSetpoint:
-    """Desired joint position (rad), velocity (rad/s) and acceleration (rad/s^2).
+    """Desired joint position (rad), velocity (rad/s) and acceleration (rad/s^2): float arrays (n,).
 
-    qdd is validated and carried for recording; neither eq. 24 nor eq. 27 uses it.
+    qdd is carried for recording; neither eq. 24 nor eq. 27 uses it.
     """
 
-    q: ArrayLike
-    qd: ArrayLike
-    qdd: ArrayLike
-
-    def __post_init__(self) -> None:
-        _read_only_vectors(self, "setpoint", ("q", "qd", "qdd"))
+    q: FloatArray
+    qd: FloatArray
+    qdd: FloatArray
 
 
-@dataclass(frozen=True, eq=False)
+@dataclass(frozen=True, eq=False, slots=True)
 class JointMeasurement:
-    """Sensed joint state: encoder q (rad), velocity qd (rad/s), force/current-sensor torque
-    tau (Nm, the actuator torque only) and accelerometer qdd (rad/s^2)."""
+    """Sensed joint state, float arrays (n,): encoder q (rad), velocity qd (rad/s), force/current-sensor
+    torque tau (Nm, the actuator torque only) and accelerometer qdd (rad/s^2)."""
 
-    q: ArrayLike
-    qd: ArrayLike
-    tau: ArrayLike
-    qdd: ArrayLike
-
-    def __post_init__(self) -> None:
-        _read_only_vectors(self, "measurement", ("q", "qd", "tau", "qdd"))
+    q: FloatArray
+    qd: FloatArray
+    tau: FloatArray
+    qdd: FloatArray
 
 
-@dataclass(frozen=True, eq=False)
+@dataclass(frozen=True, eq=False, slots=True)
 class ControlOutput:
     """One period's result: tau_cmd after saturation, the PID part u_pid, the AFC estimate
-    q_star (zeros in PID mode) and which joints saturated (bool)."""
+    q_star (zeros in PID mode) and which joints saturated (bool); all read-only."""
 
     tau_cmd: FloatArray
     u_pid: FloatArray
@@ -161,14 +123,12 @@ class JointController:
     """
 
     def __init__(self, config: ControllerConfig, n: int = 3) -> None:
-        if not isinstance(config, ControllerConfig):
-            raise ValueError(f"config must be a ControllerConfig, got {type(config).__name__}")
         self._config = config
-        self._n = check_joint_count(n)
-        self._pid = PID(config.gains, config.dt, self._n)
-        self._afc = AFC(config.inertia_estimate, config.dt, config.afc_filter_tau, self._n)
+        self._n = n
+        self._pid = PID(config.gains, config.dt, n)
+        self._afc = AFC(config.inertia_estimate, config.dt, config.afc_filter_tau, n)
         self._mode = config.mode
-        self._last_direction = np.zeros(self._n)
+        self._last_direction = np.zeros(n)
 
     @property
     def config(self) -> ControllerConfig:
@@ -197,16 +157,6 @@ class JointController:
 
     def step(self, setpoint: JointSetpoint, measurement: JointMeasurement) -> ControlOutput:
         """One control period: the saturated torque command and its parts."""
-        for owner, obj, fields in (
-            ("setpoint", setpoint, ("q", "qd", "qdd")),
-            ("measurement", measurement, ("q", "qd", "tau", "qdd")),
-        ):
-            for name in fields:
-                size = np.size(getattr(obj, name))
-                if size != self._n:
-                    raise ValueError(
-                        f"{owner}.{name} has {size} entries, the controller has n={self._n}"
-                    )
         u_pid = self._pid.update(
             setpoint.q, setpoint.qd, measurement.q, measurement.qd, self._last_direction
         )

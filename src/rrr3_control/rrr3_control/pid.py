@@ -17,13 +17,16 @@ s_{k-1} is the saturation direction of the previous total command (+1 at the upp
 -1 at the lower, 0 free): with Ki >= 0, integrating an error of the same sign would only push
 the command further into the limit, so that joint holds its integral. L is
 ``integral_limit`` (rad s); without it the clip is skipped.
+
+Input contract, checked once where the values enter (controller_params for the gains, the node's
+message parsing for the signals) and trusted here: gains finite and >= 0, a number or one per joint;
+dt > 0 s; tau_D >= 0 s; L > 0 or None; every signal a float array of shape (n,).
 """
 
 from __future__ import annotations
 
 import math
 from dataclasses import dataclass
-from numbers import Integral, Real
 
 import numpy as np
 from numpy.typing import ArrayLike, NDArray
@@ -33,87 +36,15 @@ FloatArray = NDArray[np.float64]
 DERIVATIVE_MODES = ("error", "measurement")
 
 
-def check_real(name: str, value: object) -> float:
-    """``value`` as a finite float; ValueError naming ``name`` otherwise (bools refused)."""
-    if isinstance(value, bool) or not isinstance(value, Real) or not math.isfinite(value):
-        raise ValueError(f"{name} must be a finite number, got {value!r}")
-    return float(value)
-
-
-def check_positive(name: str, value: object) -> float:
-    """``value`` as a finite float > 0; ValueError naming ``name`` otherwise."""
-    x = check_real(name, value)
-    if x <= 0.0:
-        raise ValueError(f"{name} must be > 0, got {value!r}")
-    return x
-
-
-def check_nonnegative(name: str, value: object) -> float:
-    """``value`` as a finite float >= 0; ValueError naming ``name`` otherwise."""
-    x = check_real(name, value)
-    if x < 0.0:
-        raise ValueError(f"{name} must be >= 0, got {value!r}")
-    return x
-
-
-def check_joint_count(n: object) -> int:
-    """The number of joints as a positive int; ValueError otherwise."""
-    if isinstance(n, bool) or not isinstance(n, Integral) or n < 1:
-        raise ValueError(f"n (number of joints) must be an integer >= 1, got {n!r}")
-    return int(n)
-
-
-def finite_vector(name: str, value: ArrayLike) -> FloatArray:
-    """``value`` as a fresh, finite, one-dimensional float array; ValueError naming ``name``."""
-    try:
-        arr = np.array(value, dtype=float)
-    except (TypeError, ValueError) as exc:
-        raise ValueError(f"{name} must be a sequence of numbers, got {value!r}") from exc
-    if arr.ndim != 1:
-        raise ValueError(f"{name} must be one-dimensional, got shape {arr.shape}: {value!r}")
-    if not np.all(np.isfinite(arr)):
-        raise ValueError(f"{name} must be finite, got {arr.tolist()}")
-    return arr
-
-
-def joint_vector(name: str, value: ArrayLike, n: int) -> FloatArray:
-    """``value`` as a fresh finite float array of shape (n,); ValueError naming ``name``."""
-    arr = finite_vector(name, value)
-    if arr.shape != (n,):
-        raise ValueError(f"{name} must have {n} entries (one per joint), got {arr.size}")
-    return arr
-
-
-def parameter_array(name: str, value: ArrayLike, *, positive: bool) -> FloatArray:
-    """A read-only float parameter: 0-d for one value shared by all joints, 1-d per joint.
-
-    Entries must be finite and > 0 (``positive``) or >= 0.
-    """
-    try:
-        arr = np.array(value, dtype=float)
-    except (TypeError, ValueError) as exc:
-        raise ValueError(f"{name} must be a number or a sequence, got {value!r}") from exc
-    if arr.ndim > 1 or arr.size == 0:
-        raise ValueError(f"{name} must be a number or a non-empty sequence, got {value!r}")
-    if not np.all(np.isfinite(arr)):
-        raise ValueError(f"{name} must be finite, got {value!r}")
-    if positive and np.any(arr <= 0.0):
-        raise ValueError(f"{name} must be > 0, got {value!r}")
-    if not positive and np.any(arr < 0.0):
-        raise ValueError(f"{name} must be >= 0, got {value!r}")
+def read_only_array(value: ArrayLike) -> FloatArray:
+    """A fresh read-only float array (0-d for one value shared by all joints, 1-d per joint)."""
+    arr = np.array(value, dtype=float)
     arr.setflags(write=False)
     return arr
 
 
-def broadcast_parameter(name: str, value: FloatArray, n: int) -> FloatArray:
-    """A 0-d or (n,) parameter array as a fresh (n,) array; ValueError on a length mismatch."""
-    if value.ndim == 1 and value.shape != (n,):
-        raise ValueError(f"{name} has {value.size} entries but the controller has n={n} joints")
-    return np.broadcast_to(value, (n,)).astype(float)
-
-
 class LowPass:
-    """First-order low-pass  tau y' = x - y, sampled every dt.
+    """First-order low-pass  tau y' = x - y, sampled every dt (tau >= 0 s, dt > 0 s).
 
         y_k = a y_{k-1} + (1 - a) x_k,   a = exp(-dt / tau)   (tau = 0: a = 0, y_k = x_k)
 
@@ -123,8 +54,6 @@ class LowPass:
     """
 
     def __init__(self, tau: float, dt: float) -> None:
-        tau = check_nonnegative("tau", tau)
-        dt = check_positive("dt", dt)
         self.a = math.exp(-dt / tau) if tau > 0.0 else 0.0
         self._y: FloatArray | None = None
 
@@ -133,11 +62,10 @@ class LowPass:
         self._y = None
 
     def __call__(self, x: FloatArray) -> FloatArray:
-        """Filter one sample and return the new output (a fresh array)."""
-        if self._y is None or self.a == 0.0:
-            self._y = x.copy()
-        else:
-            self._y = self.a * self._y + (1.0 - self.a) * x
+        """Filter one sample and return the new output: ``x`` itself when tau = 0, else a fresh array."""
+        if self.a == 0.0:
+            return x
+        self._y = x.copy() if self._y is None else self.a * self._y + (1.0 - self.a) * x
         return self._y.copy()
 
 
@@ -161,17 +89,7 @@ class PIDGains:
 
     def __post_init__(self) -> None:
         for name in ("kp", "ki", "kd"):
-            arr = parameter_array(f"PIDGains.{name}", getattr(self, name), positive=False)
-            object.__setattr__(self, name, arr)
-        if self.derivative not in DERIVATIVE_MODES:
-            raise ValueError(
-                f"PIDGains.derivative must be one of {DERIVATIVE_MODES}, got {self.derivative!r}"
-            )
-        tau = check_nonnegative("PIDGains.derivative_filter_tau", self.derivative_filter_tau)
-        object.__setattr__(self, "derivative_filter_tau", tau)
-        if self.integral_limit is not None:
-            limit = check_positive("PIDGains.integral_limit", self.integral_limit)
-            object.__setattr__(self, "integral_limit", limit)
+            object.__setattr__(self, name, read_only_array(getattr(self, name)))
 
     @classmethod
     def paper(cls) -> PIDGains:
@@ -179,35 +97,16 @@ class PIDGains:
         return cls(kp=30.0, ki=0.0, kd=5.0)
 
 
-def saturation_direction(saturated: ArrayLike | None, n: int) -> FloatArray:
-    """Validate the per-joint saturation direction (+1, -1 or 0) of the last command."""
-    if saturated is None:
-        return np.zeros(n)
-    if np.asarray(saturated).dtype == bool:
-        raise ValueError(
-            "saturated must give the direction of the last saturation per joint "
-            "(+1 upper limit, -1 lower limit, 0 none), not bool flags"
-        )
-    s = joint_vector("saturated", saturated, n)
-    if not np.all(np.isin(s, (-1.0, 0.0, 1.0))):
-        raise ValueError(f"saturated entries must be -1, 0 or +1, got {s.tolist()}")
-    return s
-
-
 class PID:
     """Per-joint discrete PID of eq. 24; the recurrences are in the module docstring."""
 
     def __init__(self, gains: PIDGains, dt: float, n: int = 3) -> None:
-        if not isinstance(gains, PIDGains):
-            raise ValueError(f"gains must be a PIDGains, got {type(gains).__name__}")
-        self._n = check_joint_count(n)
-        self._dt = check_positive("dt", dt)
+        self._n = n
+        self._dt = dt
         self._gains = gains
-        self._kp = broadcast_parameter("gains.kp", gains.kp, self._n)
-        self._ki = broadcast_parameter("gains.ki", gains.ki, self._n)
-        self._kd = broadcast_parameter("gains.kd", gains.kd, self._n)
-        self._d_filter = LowPass(gains.derivative_filter_tau, self._dt)
-        self._integral = np.zeros(self._n)
+        self._kp, self._ki, self._kd = (np.broadcast_to(g, (n,)).astype(float) for g in (gains.kp, gains.ki, gains.kd))
+        self._d_filter = LowPass(gains.derivative_filter_tau, dt)
+        self._integral = np.zeros(n)
         self._prev_error: FloatArray | None = None
 
     @property
@@ -235,33 +134,31 @@ class PID:
 
     def update(
         self,
-        q_des: ArrayLike,
-        qd_des: ArrayLike,
-        q: ArrayLike,
-        qd: ArrayLike,
-        saturated: ArrayLike | None = None,
+        q_des: FloatArray,
+        qd_des: FloatArray,
+        q: FloatArray,
+        qd: FloatArray,
+        saturated: FloatArray | None = None,
     ) -> FloatArray:
-        """One control period: return u_k (Nm) from the setpoint and the sensed q, qd.
+        """One control period: return u_k (Nm) from the setpoint and the sensed q, qd (float arrays (n,)).
 
-        ``saturated`` is the saturation direction s_{k-1} of the previous total command
-        (+1 upper, -1 lower, 0 none; None = none saturated): it gates the integration of
-        e_{k-1} (conditional integration, module docstring).
+        ``saturated`` is the saturation direction s_{k-1} of the previous total command, a float
+        array of +1 (upper), -1 (lower), 0 (none); None = none saturated. It gates the integration
+        of e_{k-1} (conditional integration, module docstring).
         """
-        n = self._n
-        e = joint_vector("q_des", q_des, n) - joint_vector("q", q, n)
-        qd_des_v = joint_vector("qd_des", qd_des, n)
-        qd_v = joint_vector("qd", qd, n)
-        s = saturation_direction(saturated, n)
+        e = q_des - q
         if self._prev_error is not None:
-            # Integrating e_{k-1} where it has the sign of the saturation would only wind up.
-            grows = s * self._prev_error > 0.0
-            self._integral = self._integral + np.where(grows, 0.0, self._dt * self._prev_error)
+            integrate = self._dt * self._prev_error
+            if saturated is not None:
+                # Integrating e_{k-1} where it has the sign of the saturation would only wind up.
+                integrate = np.where(saturated * self._prev_error > 0.0, 0.0, integrate)
+            self._integral = self._integral + integrate
             if self._gains.integral_limit is not None:
                 limit = self._gains.integral_limit
                 self._integral = np.clip(self._integral, -limit, limit)
         self._prev_error = e
         if self._gains.derivative == "error":
-            raw_d = self._kd * (qd_des_v - qd_v)
+            raw_d = self._kd * (qd_des - qd)
         else:
-            raw_d = -self._kd * qd_v
+            raw_d = -self._kd * qd
         return self._kp * e + self._ki * self._integral + self._d_filter(raw_d)

@@ -39,28 +39,3 @@ def test_properties():
     afc = AFC(0.05, dt=1e-3, filter_tau=0.01, n=2)
     np.testing.assert_array_equal(afc.inertia_estimate, [0.05, 0.05])
     assert afc.filter_tau == 0.01 and afc.n == 2
-
-
-@pytest.mark.parametrize(
-    ("kwargs", "match"),
-    [
-        ({"inertia_estimate": 0.0}, "inertia_estimate must be > 0"),
-        ({"inertia_estimate": -0.05}, "inertia_estimate must be > 0"),
-        ({"inertia_estimate": math.inf}, "inertia_estimate must be finite"),
-        ({"inertia_estimate": [0.05, 0.05]}, "inertia_estimate has 2 entries"),
-        ({"dt": -1e-3}, "dt must be > 0"),
-        ({"filter_tau": -1.0}, "filter_tau must be >= 0"),
-        ({"n": 2.5}, r"n \(number of joints\)"),
-    ],
-)
-def test_bad_construction_is_refused(kwargs, match):
-    with pytest.raises(ValueError, match=match):
-        AFC(**{"inertia_estimate": 0.05, "dt": 1e-3, **kwargs})
-
-
-def test_bad_measurements_name_the_argument():
-    afc = AFC(0.05, dt=1e-3)
-    with pytest.raises(ValueError, match=r"tau_measured must have 3 entries"):
-        afc.estimate(np.zeros(4), np.zeros(3))
-    with pytest.raises(ValueError, match=r"qdd_measured must be finite"):
-        afc.estimate(np.zeros(3), [0.0, np.inf, 0.0])

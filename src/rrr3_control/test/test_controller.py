@@ -27,12 +27,16 @@ def config(**overrides):
     return ControllerConfig(**{**base, **overrides})
 
 
+def arrays(*values):
+    return (np.array(v, dtype=float) for v in values)
+
+
 def setpoint(q=ZERO, qd=ZERO):
-    return JointSetpoint(q=q, qd=qd, qdd=ZERO)
+    return JointSetpoint(*arrays(q, qd, ZERO))
 
 
 def measurement(q=ZERO, qd=ZERO, tau=ZERO, qdd=ZERO):
-    return JointMeasurement(q=q, qd=qd, tau=tau, qdd=qdd)
+    return JointMeasurement(*arrays(q, qd, tau, qdd))
 
 
 SP = setpoint(q=[0.1, -0.2, 0.3], qd=[0.5, 0.0, -0.1])
@@ -135,53 +139,32 @@ def test_reset_returns_to_the_initial_state():
     np.testing.assert_array_equal(a.q_star, b.q_star)
 
 
-def test_outputs_and_inputs_are_read_only_and_frozen():
+def test_outputs_are_read_only_and_frozen():
     out = JointController(config()).step(SP, MEAS)
-    with pytest.raises(ValueError, match=r"read-only"):
-        out.tau_cmd[0] = 1.0
-    with pytest.raises(ValueError, match=r"read-only"):
-        SP.q[0] = 1.0
+    for arr in (out.tau_cmd, out.u_pid, out.q_star, out.saturated):
+        with pytest.raises(ValueError, match=r"read-only"):
+            arr[0] = 1.0
     with pytest.raises(dataclasses.FrozenInstanceError):
         out.q_star = ZERO
+    with pytest.raises(dataclasses.FrozenInstanceError):
+        SP.q = ZERO
+
+
+def test_step_trusts_its_inputs_and_keeps_no_reference_to_them():
+    """No copy is taken of the inputs (the caller builds them per period), yet the controller keeps no
+    view of them either: changing an input array afterwards does not change the next command."""
+    a, b = JointController(config(gains=PIDGains(kp=1.0, ki=10.0, kd=1.0))), JointController(
+        config(gains=PIDGains(kp=1.0, ki=10.0, kd=1.0)))
+    sp, meas = setpoint(q=[0.1, 0.2, 0.3]), measurement(tau=[1.0, 2.0, 3.0])
+    a.step(sp, meas)
+    b.step(setpoint(q=[0.1, 0.2, 0.3]), measurement(tau=[1.0, 2.0, 3.0]))
+    sp.q[:] = 99.0
+    meas.tau[:] = 99.0
+    np.testing.assert_array_equal(a.step(SP, MEAS).tau_cmd, b.step(SP, MEAS).tau_cmd)
 
 
 def test_general_joint_count():
     ctrl = JointController(config(inertia_estimate=[0.05, 0.1]), n=2)
-    out = ctrl.step(
-        JointSetpoint(q=[0.0, 0.0], qd=[0.0, 0.0], qdd=[0.0, 0.0]),
-        JointMeasurement(q=[0.0, 0.0], qd=[0.0, 0.0], tau=[1.0, 1.0], qdd=[2.0, 2.0]),
-    )
+    z = np.zeros(2)
+    out = ctrl.step(JointSetpoint(z, z, z), JointMeasurement(z, z, np.ones(2), np.full(2, 2.0)))
     np.testing.assert_allclose(out.q_star, [1.0 - 0.1, 1.0 - 0.2])
-
-
-@pytest.mark.parametrize(
-    ("overrides", "match"),
-    [
-        ({"gains": {"kp": 30.0}}, "ControllerConfig.gains must be a PIDGains"),
-        ({"inertia_estimate": 0.0}, "ControllerConfig.inertia_estimate must be > 0"),
-        ({"afc_filter_tau": -1e-3}, "ControllerConfig.afc_filter_tau must be >= 0"),
-        ({"torque_limit": 0.0}, "ControllerConfig.torque_limit must be > 0"),
-        ({"torque_limit": math.inf}, "ControllerConfig.torque_limit must be a finite"),
-        ({"dt": 0.0}, "ControllerConfig.dt must be > 0"),
-        ({"dt": "1e-3"}, "ControllerConfig.dt must be a finite number"),
-    ],
-)
-def test_bad_config_is_refused(overrides, match):
-    with pytest.raises(ValueError, match=match):
-        config(**overrides)
-
-
-def test_bad_inputs_name_the_field():
-    ctrl = JointController(config())
-    with pytest.raises(ValueError, match=r"measurement.q has 2 entries, the controller has n=3"):
-        ctrl.step(SP, measurement(q=[0, 0], qd=[0, 0], tau=[0, 0], qdd=[0, 0]))
-    with pytest.raises(ValueError, match=r"setpoint.qd must be finite"):
-        setpoint(qd=[0.0, np.nan, 0.0])
-    with pytest.raises(ValueError, match=r"measurement.qdd has 2 entries but measurement.q has 3"):
-        measurement(qdd=[0.0, 0.0])
-    with pytest.raises(ValueError, match=r"measurement.q must be one-dimensional"):
-        measurement(q=np.zeros((3, 1)))
-    with pytest.raises(ValueError, match=r"inertia_estimate has 2 entries"):
-        JointController(config(inertia_estimate=[0.05, 0.05]))
-    with pytest.raises(ValueError, match=r"config must be a ControllerConfig"):
-        JointController({"dt": 1e-3})

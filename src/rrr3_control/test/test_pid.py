@@ -101,7 +101,8 @@ def test_reset_clears_the_state():
 
 def test_any_joint_count():
     pid = PID(only(kp=2.0), dt=1e-3, n=1)
-    np.testing.assert_allclose(pid.update([0.5], [0.0], [0.0], [0.0]), [1.0])
+    z = np.zeros(1)
+    np.testing.assert_allclose(pid.update(np.array([0.5]), z, z, z), [1.0])
 
 
 def test_low_pass_is_exact_for_a_held_input():
@@ -111,45 +112,8 @@ def test_low_pass_is_exact_for_a_held_input():
     assert out[-1] == pytest.approx(1.0 - math.exp(-1.0))  # one time constant
 
 
-@pytest.mark.parametrize(
-    ("kwargs", "match"),
-    [
-        ({"kp": -1.0}, "PIDGains.kp"),
-        ({"ki": float("nan")}, "PIDGains.ki"),
-        ({"kd": [1.0, [2.0]]}, "PIDGains.kd"),
-        ({"kd": []}, "PIDGains.kd"),
-        ({"derivative": "velocity"}, "PIDGains.derivative"),
-        ({"derivative_filter_tau": -0.1}, "PIDGains.derivative_filter_tau"),
-        ({"integral_limit": 0.0}, "PIDGains.integral_limit"),
-        ({"integral_limit": True}, "PIDGains.integral_limit"),
-    ],
-)
-def test_bad_gains_are_refused(kwargs, match):
-    base = {"kp": 1.0, "ki": 0.0, "kd": 0.0}
-    with pytest.raises(ValueError, match=match):
-        PIDGains(**{**base, **kwargs})
-
-
-def test_bad_construction_is_refused():
-    with pytest.raises(ValueError, match=r"gains.kp has 2 entries"):
-        PID(only(kp=[1.0, 2.0]), dt=1e-3)
-    with pytest.raises(ValueError, match=r"dt"):
-        PID(only(kp=1.0), dt=0.0)
-    with pytest.raises(ValueError, match=r"n"):
-        PID(only(kp=1.0), dt=1e-3, n=0)
-    with pytest.raises(ValueError, match=r"gains must be a PIDGains"):
-        PID({"kp": 1.0}, dt=1e-3)
-
-
-def test_bad_update_inputs_name_the_argument():
-    pid = PID(only(kp=1.0), dt=1e-3)
-    with pytest.raises(ValueError, match=r"q must have 3 entries"):
-        pid.update(ZERO, ZERO, np.zeros(2), ZERO)
-    with pytest.raises(ValueError, match=r"qd must be finite"):
-        pid.update(ZERO, ZERO, ZERO, [0.0, np.nan, 0.0])
-    with pytest.raises(ValueError, match=r"q_des"):
-        pid.update("abc", ZERO, ZERO, ZERO)
-    with pytest.raises(ValueError, match=r"not bool flags"):
-        pid.update(ZERO, ZERO, ZERO, ZERO, saturated=np.array([True, False, False]))
-    with pytest.raises(ValueError, match=r"saturated entries must be -1, 0 or \+1"):
-        pid.update(ZERO, ZERO, ZERO, ZERO, saturated=[2.0, 0.0, 0.0])
+def test_gains_are_read_only_arrays():
+    g = PIDGains(kp=[1.0, 2.0, 3.0], ki=0, kd=5)
+    assert g.kp.dtype == float and g.ki.shape == () and float(g.kd) == 5.0
+    with pytest.raises(ValueError, match="read-only"):
+        g.kp[0] = 9.0

@@ -39,12 +39,13 @@ def simulate(inertia_estimate, mode=Mode.PID_AFC, filter_tau=0.0, steps=STEPS):
         dt=DT,
     )
     controller = JointController(config, n=1)
-    setpoint = JointSetpoint(q=[0.0], qd=[0.0], qdd=[0.0])
+    zero = np.zeros(1)
+    setpoint = JointSetpoint(q=zero, qd=zero, qdd=zero)
     q, qd, tau_prev = 0.0, 0.0, 0.0
     qs, taus = [], []
     for _ in range(steps):
         sensed = JointMeasurement(
-            q=[q], qd=[qd], tau=[tau_prev], qdd=[(tau_prev + DISTURBANCE) / INERTIA]
+            *(np.array([v]) for v in (q, qd, tau_prev, (tau_prev + DISTURBANCE) / INERTIA))
         )
         tau = float(controller.step(setpoint, sensed).tau_cmd[0])
         acc = (tau + DISTURBANCE) / INERTIA

@@ -1,11 +1,12 @@
 """The robot description: one immutable `RobotParams`, loaded from YAML and validated.
 
-Only this module reads robot files; everything else takes a `RobotParams`.
+Only this module reads robot files; everything else takes a `RobotParams`. The file is checked here
+(rrr3_model.checks), once; `with_payload` and `with_gravity` take checked values (plant_params checks
+them: mass and inertia >= 0, gravity two finite numbers).
 """
 
 from __future__ import annotations
 
-import math
 from collections.abc import Mapping
 from dataclasses import dataclass, field, replace
 from importlib import resources
@@ -14,6 +15,8 @@ from typing import Any
 
 import numpy as np
 import yaml
+
+from rrr3_model import checks
 
 
 class RobotParamsError(ValueError):
@@ -74,14 +77,12 @@ class RobotParams:
         return self.platform_inertia + self.payload_inertia
 
     def with_payload(self, mass: float, inertia: float) -> RobotParams:
-        """A copy carrying another payload (the paper's 'different loading conditions')."""
-        _check_nonneg("payload.mass", mass)
-        _check_nonneg("payload.inertia", inertia)
+        """A copy carrying another payload (the paper's 'different loading conditions'): kg, kg m^2, >= 0."""
         return replace(self, payload_mass=float(mass), payload_inertia=float(inertia))
 
     def with_gravity(self, gravity: Any) -> RobotParams:
-        """A copy with another in-plane gravity vector (m/s^2)."""
-        return replace(self, gravity=_vector("gravity", gravity, 2))
+        """A copy with another in-plane gravity vector (two finite numbers, m/s^2)."""
+        return replace(self, gravity=_frozen(gravity))
 
 
 def _frozen(a: np.ndarray) -> np.ndarray:
@@ -90,33 +91,21 @@ def _frozen(a: np.ndarray) -> np.ndarray:
     return a
 
 
-def _number(name: str, value: Any) -> float:
-    if isinstance(value, bool) or not isinstance(value, (int, float)):
-        raise RobotParamsError(f"robot parameter '{name}' must be a number, got {value!r}")
-    v = float(value)
-    if not math.isfinite(v):
-        raise RobotParamsError(f"robot parameter '{name}' must be finite, got {value!r}")
-    return v
+def _number(name: str, value: Any, **bounds: float) -> float:
+    return checks.number(f"robot parameter '{name}'", value, error=RobotParamsError, **bounds)
 
 
 def _check_pos(name: str, value: Any) -> float:
-    v = _number(name, value)
-    if v <= 0.0:
-        raise RobotParamsError(f"robot parameter '{name}' must be > 0, got {v}")
-    return v
+    return _number(name, value, above=0.0)
 
 
 def _check_nonneg(name: str, value: Any) -> float:
-    v = _number(name, value)
-    if v < 0.0:
-        raise RobotParamsError(f"robot parameter '{name}' must be >= 0, got {v}")
-    return v
+    return _number(name, value, low=0.0)
 
 
 def _vector(name: str, value: Any, n: int) -> np.ndarray:
-    if not isinstance(value, (list, tuple, np.ndarray)) or len(value) != n:
-        raise RobotParamsError(f"robot parameter '{name}' must be a list of {n} numbers, got {value!r}")
-    return _frozen([_number(f"{name}[{i}]", v) for i, v in enumerate(value)])
+    values = checks.items(f"robot parameter '{name}'", value, n, RobotParamsError)
+    return _frozen([_number(f"{name}[{i}]", v) for i, v in enumerate(values)])
 
 
 def _section(data: Mapping[str, Any], name: str, keys: set[str], required: set[str]) -> Mapping[str, Any]:
@@ -156,17 +145,14 @@ def robot_from_dict(data: Mapping[str, Any]) -> RobotParams:
     for key in ("base_joints", "l1", "l2", "l3", "platform_joint_angles", "proximal", "distal", "platform"):
         if key not in data:
             raise RobotParamsError(f"missing key '{key}'")
-    base = data["base_joints"]
-    if not isinstance(base, (list, tuple)) or len(base) != 3:
-        raise RobotParamsError(f"robot parameter 'base_joints' must be 3 points [x, y], got {base!r}")
+    base = checks.items("robot parameter 'base_joints' (3 points [x, y])", data["base_joints"], 3, RobotParamsError)
     base_arr = _frozen(np.stack([_vector(f"base_joints[{i}]", p, 2) for i, p in enumerate(base)]))
     l1, l2, l3 = (_check_pos(k, data[k]) for k in ("l1", "l2", "l3"))
     plat = _section(data, "platform", {"mass", "inertia"}, {"mass", "inertia"})
     load = _section(data, "payload", {"mass", "inertia"}, set())
     fr = _section(data, "friction", {f.name for f in Friction.__dataclass_fields__.values()}, set())
     friction = Friction(**{k: _check_nonneg(f"friction.{k}", v) for k, v in fr.items()})
-    if friction.coulomb_smoothing <= 0.0:
-        raise RobotParamsError("robot parameter 'friction.coulomb_smoothing' must be > 0")
+    _check_pos("friction.coulomb_smoothing", friction.coulomb_smoothing)
     return RobotParams(
         base_joints=base_arr,
         l1=l1,
@@ -193,7 +179,12 @@ def load_robot(path: str | Path | None = None) -> RobotParams:
         p = Path(path)
         if not p.is_file():
             raise RobotParamsError(f"robot file '{p}' does not exist")
-        text, source = p.read_text(), str(p)
+        try:
+            text, source = p.read_text(), str(p)
+        except UnicodeDecodeError:
+            raise RobotParamsError(f"robot file '{p}' is not a text file") from None
+        except OSError as exc:
+            raise RobotParamsError(f"robot file '{p}' cannot be read: {exc.strerror}") from None
     try:
         data = yaml.safe_load(text)
     except yaml.YAMLError as exc:

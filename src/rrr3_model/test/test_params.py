@@ -174,15 +174,8 @@ def test_error_is_a_value_error():
     assert issubclass(RobotParamsError, ValueError)
 
 
-@pytest.mark.parametrize(
-    ("mass", "inertia", "named"), [(-1.0, 0.0, "payload.mass"), (0.0, math.nan, "payload.inertia")]
-)
-def test_bad_payload_refused(mass, inertia, named):
-    with pytest.raises(RobotParamsError, match=named):
-        paper_robot().with_payload(mass, inertia)
-
-
-@pytest.mark.parametrize("g", [[0.0], [0.0, math.inf], "down"])
-def test_bad_gravity_refused(g):
-    with pytest.raises(RobotParamsError, match="gravity"):
-        paper_robot().with_gravity(g)
+def test_binary_file_refused_naming_it(tmp_path):
+    path = tmp_path / "robot.bin"
+    path.write_bytes(bytes(range(256)))
+    with pytest.raises(RobotParamsError, match=r"robot file .*robot\.bin. is not a text file"):
+        load_robot(path)

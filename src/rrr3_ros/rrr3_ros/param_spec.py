@@ -1,41 +1,62 @@
-"""Node parameter schemas as data, shared by the ROS nodes and the offline runner (no rclpy import).
+"""Node parameter schemas, and the one place their values are checked (no rclpy import).
 
-A node's parameters are a tuple of `ParamSpec`; `validate_params` checks a plain mapping against it
-(unknown key, wrong type, out of range or not one of the choices: `ParamError` naming the key), and
-`load_param_files` reads ROS parameter files (`node: ros__parameters: ...`, `/**` wildcards) the way
-`--ros-args --params-file a.yaml --params-file b.yaml` layers them. `rrr3_ros.params` declares the
-same specs on a node with descriptors and ranges.
+A node's schema is a frozen dataclass of ``param(...)`` fields; nested groups give the dotted names
+(``p.disturbance.constant`` is the ROS parameter ``disturbance.constant``). ``Schema.specs()`` lists
+them as :class:`ParamSpec` (name, default, meaning, range or choices), which the nodes declare with
+descriptors (``rrr3_ros.params``) and the offline runner validates against; ``Schema.from_values``
+checks a mapping and returns the typed object. Every check happens here, once, on the way in: an
+unknown name, a wrong type, a value out of range or not one of the choices, a list of the wrong
+length or with a name twice, a file that does not exist: ``ParamError`` naming ``node.parameter``.
+
+Types follow ROS: an integer is accepted where a double is meant (``kp: [30, 30, 30]``) and becomes
+a double; a double is refused where an integer is meant; strings are never numbers. Parameter files
+and command lines are read as rcl reads them (``rrr3_ros.rcl_params``), so ``1e9`` is a number here too.
 """
 
 from __future__ import annotations
 
 import math
-from collections.abc import Iterable, Mapping, Sequence
-from dataclasses import dataclass
+from collections.abc import Iterable, Iterator, Mapping, Sequence
+from dataclasses import dataclass, field, fields, replace
+from functools import cache
 from pathlib import Path
-from typing import Any
+from typing import Any, ClassVar, Self, TypeVar
 
 import yaml
 
+from rrr3_model import checks
+from rrr3_ros.rcl_params import Assignment, ParamError, file_assignments, parse_ros_args, resolve
+
 ParamValue = bool | int | float | str | list[float] | list[int] | list[str]
-
-
-class ParamError(ValueError):
-    """A parameter file or value is wrong; the message names the key."""
+TIMING_MODES = ("lockstep", "realtime")
+# The loop runs at one period: each node's name for it, and the default of all three.
+LOOP_PERIODS = {"plant_node": "control_period", "controller_node": "control_period",
+                "trajectory_node": "publish_period"}
+DEFAULT_PERIOD = 0.001
+_SPEC = "rrr3_param"
+_GROUP = "rrr3_group"
 
 
 @dataclass(frozen=True)
 class ParamSpec:
-    """One ROS parameter: name, default (its type is the parameter's type), meaning, limits."""
+    """One ROS parameter: name, default (its type is the parameter's type), meaning, limits.
+
+    ``min``/``max`` bound a number or every element of a list; ``choices`` lists the allowed values
+    (or element values); ``path`` is "read" (an existing file) or "write" (a file in an existing
+    folder), the empty string meaning none; ``builtin`` marks a parameter rclpy declares itself
+    (``use_sim_time``): checked, never declared.
+    """
 
     name: str
     default: ParamValue
     description: str
     min: float | None = None
     max: float | None = None
-    choices: tuple[str, ...] = ()
-    length: int | None = None  # required array length
+    choices: tuple[Any, ...] = ()
+    length: int | None = None  # required list length
     read_only: bool = True
+    path: str | None = None
+    builtin: bool = False
 
     @property
     def kind(self) -> str:
@@ -48,123 +69,218 @@ class ParamSpec:
             return "float"
         if isinstance(d, str):
             return "str"
-        if isinstance(d, list):
-            if all(isinstance(v, str) for v in d) and d:
+        if isinstance(d, list | tuple):
+            if d and all(isinstance(v, str) for v in d):
                 return "str[]"
-            if all(isinstance(v, int) and not isinstance(v, bool) for v in d) and d:
+            if d and all(isinstance(v, int) and not isinstance(v, bool) for v in d):
                 return "int[]"
             return "float[]"
         raise TypeError(f"unsupported default for {self.name}: {d!r}")
 
     def check(self, value: Any, where: str = "") -> ParamValue:
-        """The value converted to this parameter's type, or ParamError naming the key."""
+        """The value converted to this parameter's type, or ParamError naming ``where + name``."""
         key = f"{where}{self.name}"
         kind = self.kind
-        if kind == "bool":
-            if not isinstance(value, bool):
-                raise ParamError(f"parameter '{key}' must be a bool, got {value!r}")
-            return value
-        if kind in ("int", "float"):
-            v = _scalar(key, value, kind)
-            self._range(key, v)
-            return v
-        if kind == "str":
-            if not isinstance(value, str):
-                raise ParamError(f"parameter '{key}' must be a string, got {value!r}")
-            if self.choices and value not in self.choices:
-                raise ParamError(f"parameter '{key}' must be one of {list(self.choices)}, got {value!r}")
-            return value
-        if not isinstance(value, (list, tuple)):
-            raise ParamError(f"parameter '{key}' must be a list, got {value!r}")
-        if self.length is not None and len(value) != self.length:
-            raise ParamError(f"parameter '{key}' must have {self.length} elements, got {len(value)}")
+        if not kind.endswith("[]"):
+            return self._one(f"parameter '{key}'", value, kind)
+        out = checks.items(f"parameter '{key}'", value, self.length, ParamError)
+        checked = [self._one(f"parameter '{key}[{i}]'", v, kind[:-2]) for i, v in enumerate(out)]
         if kind == "str[]":
-            if not all(isinstance(v, str) for v in value):
-                raise ParamError(f"parameter '{key}' must be a list of strings, got {value!r}")
-            return list(value)
-        elem = "int" if kind == "int[]" else "float"
-        out = [_scalar(f"{key}[{i}]", v, elem) for i, v in enumerate(value)]
-        for i, v in enumerate(out):
-            self._range(f"{key}[{i}]", v)
-        return out  # type: ignore[return-value]
+            checks.distinct(f"parameter '{key}'", checked, ParamError)
+        return checked  # type: ignore[return-value]
 
-    def _range(self, key: str, v: float) -> None:
-        if self.min is not None and v < self.min:
-            raise ParamError(f"parameter '{key}' = {v} is below its minimum {self.min}")
-        if self.max is not None and v > self.max:
-            raise ParamError(f"parameter '{key}' = {v} is above its maximum {self.max}")
+    def _one(self, label: str, value: Any, kind: str) -> Any:
+        if kind == "bool":
+            v: Any = checks.flag(label, value, ParamError)
+        elif kind == "str":
+            v = checks.text(label, value, ParamError)
+            if self.path:
+                _check_path(label, v, self.path)
+            if self.kind == "str[]" and not v:
+                raise ParamError(f"{label} must not be empty")
+        else:
+            v = checks.number(label, value, integer=kind == "int", low=self.min, high=self.max, error=ParamError)
+        if len(self.choices) == 1 and not (type(v) is type(self.choices[0]) and v == self.choices[0]):
+            raise ParamError(f"{label} must be {_literal(self.choices[0])}, got {_literal(v)}: {self.description}")
+        if self.choices:
+            checks.one_of(label, v, self.choices, ParamError)
+        return v
 
 
-def _scalar(key: str, value: Any, kind: str) -> int | float:
-    if isinstance(value, bool) or not isinstance(value, (int, float)):
-        raise ParamError(f"parameter '{key}' must be a{'n integer' if kind == 'int' else ' number'}, got {value!r}")
-    if kind == "int":
-        if not isinstance(value, int):
-            raise ParamError(f"parameter '{key}' must be an integer, got {value!r}")
-        return value
-    v = float(value)
-    if not math.isfinite(v):
-        raise ParamError(f"parameter '{key}' must be finite, got {value!r}")
-    return v
+def _check_path(label: str, value: str, mode: str) -> None:
+    if not value:
+        return
+    p = Path(value)
+    if mode == "read" and not p.is_file():
+        raise ParamError(f"{label}: file '{value}' does not exist")
+    if mode == "write" and not p.absolute().parent.is_dir():
+        raise ParamError(f"{label}: folder '{p.absolute().parent}' does not exist, so '{value}' cannot be written")
+
+
+# rclpy declares these on every node; a schema may restrict one by listing its own builtin spec.
+BUILTIN_PARAMS = (
+    ParamSpec("use_sim_time", False, "take the time from /clock", builtin=True, read_only=False),
+    ParamSpec("start_type_description_service", True, "serve the node's message type descriptions", builtin=True),
+)
 
 
 def validate_params(specs: Sequence[ParamSpec], values: Mapping[str, Any], node: str = "") -> dict[str, ParamValue]:
-    """Defaults overlaid with `values`, every value checked; unknown keys refused."""
-    by_name = {s.name: s for s in specs}
+    """Defaults overlaid with ``values``, every value checked; unknown names refused; builtins checked only."""
+    by_name = {s.name: s for s in (*BUILTIN_PARAMS, *specs)}
     where = f"{node}." if node else ""
     unknown = sorted(set(values) - set(by_name))
     if unknown:
-        raise ParamError(f"unknown parameter '{where}{unknown[0]}' (known: {', '.join(sorted(by_name))})")
-    out: dict[str, ParamValue] = {s.name: s.default for s in specs}
-    for k, v in values.items():
-        out[k] = by_name[k].check(v, where)
+        known = ", ".join(sorted(s.name for s in specs if not s.builtin))
+        raise ParamError(f"unknown parameter '{where}{unknown[0]}' (known: {known})")
+    out: dict[str, ParamValue] = {s.name: s.default for s in specs if not s.builtin}
+    for name, value in values.items():
+        checked = by_name[name].check(value, where)
+        if not by_name[name].builtin:
+            out[name] = checked
     return out
 
 
-def _flatten(prefix: str, tree: Mapping[str, Any], out: dict[str, Any]) -> None:
-    """ROS parameter files nest dotted names: {a: {b: 1}} is parameter 'a.b'."""
-    for k, v in tree.items():
-        name = f"{prefix}{k}"
-        if isinstance(v, Mapping):
-            _flatten(f"{name}.", v, out)
-        else:
-            out[name] = v
+# --- schemas as typed dataclasses --------------------------------------------------------------
 
+def param(default: ParamValue, description: str, *, min: float | None = None, max: float | None = None,
+          choices: Iterable[Any] = (), length: int | None = None, read_only: bool = True,
+          path: str | None = None) -> Any:
+    """A schema field: its default (lists as tuples) and, in its metadata, its ParamSpec."""
+    spec = ParamSpec("", default, description, min, max, tuple(choices), length, read_only, path)
+    return field(default=_frozen(default), metadata={_SPEC: spec})
+
+
+def group(cls: type[ParamGroup], label: str = "") -> Any:
+    """A schema field holding a nested group; its parameters are named ``<field>.<name>`` and their
+    descriptions start with ``label``."""
+    return field(default_factory=cls, metadata={_GROUP: label})
+
+
+def _frozen(value: Any) -> Any:
+    return tuple(value) if isinstance(value, list) else value
+
+
+class ParamGroup(Mapping[str, Any]):
+    """Base of the schema dataclasses: typed attributes (``p.sensors.seed``), and read access by ROS
+    name (``p["sensors.seed"]``, ``dict(p)``) for code that still looks values up by name.
+
+    ``BUILTINS``: builtin parameters this node restricts (e.g. ``use_sim_time`` must stay false).
+    """
+
+    BUILTINS: ClassVar[tuple[ParamSpec, ...]] = ()
+
+    @classmethod
+    def specs(cls) -> tuple[ParamSpec, ...]:
+        return _specs(cls)
+
+    @classmethod
+    def from_values(cls, values: Mapping[str, Any], node: str = "") -> Self:
+        """The typed parameters from a mapping of ROS names (defaults for the missing ones), checked."""
+        return cls.from_checked(validate_params(cls.specs(), values, node))
+
+    @classmethod
+    def from_checked(cls, values: Mapping[str, Any], prefix: str = "") -> Self:
+        """The typed parameters from already validated values (every name present): no check here."""
+        kwargs = {}
+        for f in fields(cls):  # type: ignore[arg-type]
+            if _GROUP in f.metadata:
+                kwargs[f.name] = f.default_factory.from_checked(values, f"{prefix}{f.name}.")  # type: ignore[misc,union-attr]
+            else:
+                kwargs[f.name] = _frozen(values[f"{prefix}{f.name}"])
+        return cls(**kwargs)
+
+    def flat(self) -> dict[str, ParamValue]:
+        """{ROS name: value}, lists as lists (what a parameter file holds)."""
+        return {name: list(v) if isinstance(v, tuple) else v for name, v in self.items()}
+
+    def __getitem__(self, name: str) -> Any:
+        head, _, rest = name.partition(".")
+        if head not in {f.name for f in fields(self)}:  # type: ignore[arg-type]
+            raise KeyError(name)
+        value = getattr(self, head)
+        return value[rest] if rest else value
+
+    def __iter__(self) -> Iterator[str]:
+        return (s.name for s in self.specs() if not s.builtin)
+
+    def __len__(self) -> int:
+        return sum(1 for _ in self)
+
+
+G = TypeVar("G", bound=ParamGroup)
+
+
+@cache
+def _specs(cls: type[ParamGroup], prefix: str = "", label: str = "") -> tuple[ParamSpec, ...]:
+    out: list[ParamSpec] = []
+    for f in fields(cls):  # type: ignore[arg-type]
+        if _GROUP in f.metadata:
+            out += _specs(f.default_factory, f"{prefix}{f.name}.", label + f.metadata[_GROUP])  # type: ignore[arg-type]
+        else:
+            spec = f.metadata[_SPEC]
+            out.append(replace(spec, name=f"{prefix}{f.name}", description=label + spec.description))
+    return (*out, *(cls.BUILTINS if not prefix else ()))
+
+
+# --- parameter files and command lines -------------------------------------------------------------
 
 def read_param_file(path: str | Path) -> dict[str, dict[str, Any]]:
-    """{node name or '/**': {param: value}} from one ROS parameter file, with clear errors."""
-    p = Path(path)
-    if not p.is_file():
-        raise ParamError(f"parameter file '{p}' does not exist")
-    try:
-        data = yaml.safe_load(p.read_text())
-    except yaml.YAMLError as exc:
-        raise ParamError(f"parameter file '{p}' is not valid YAML: {exc}") from None
-    if data is None:
-        return {}
-    if not isinstance(data, Mapping):
-        raise ParamError(f"parameter file '{p}' must map node names to 'ros__parameters'")
+    """{section ('plant_node', '/**', ...): {parameter: value}} of one ROS parameter file, typed as rcl types it."""
     out: dict[str, dict[str, Any]] = {}
-    for node, body in data.items():
-        if not isinstance(body, Mapping) or set(body) != {"ros__parameters"}:
-            raise ParamError(f"parameter file '{p}': node '{node}' must contain exactly one key 'ros__parameters'")
-        params = body["ros__parameters"]
-        if not isinstance(params, Mapping):
-            raise ParamError(f"parameter file '{p}': '{node}.ros__parameters' must be a mapping")
-        flat: dict[str, Any] = {}
-        _flatten("", params, flat)
-        out[str(node).lstrip("/") if node != "/**" else "/**"] = flat
+    for a in file_assignments(path):
+        out.setdefault(a.section, {})[a.name] = a.value
     return out
+
+
+def _layers(paths: Iterable[str | Path]) -> list[Assignment]:
+    return [a for path in paths for a in file_assignments(path)]
 
 
 def load_param_files(paths: Iterable[str | Path], node: str) -> dict[str, Any]:
-    """The raw values one node gets from layered parameter files (later files win, '/**' applies to all)."""
-    merged: dict[str, Any] = {}
-    for path in paths:
-        data = read_param_file(path)
-        merged.update(data.get("/**", {}))
-        merged.update(data.get(node, {}))
-    return merged
+    """The raw values node ``node`` gets from layered files, as ``--params-file a --params-file b`` gives them.
+
+    ParamError where rcl would silently give the node another value than the last file that sets it
+    (a later file changing a value's type, an empty list over a value, '/**' after a node's own section).
+    """
+    return {name: a.value for name, a in resolve(_layers(paths), f"/{node}").items()}
+
+
+def check_loop_periods(assignments: Sequence[Assignment]) -> None:
+    """Refuse files that give the loop's nodes different periods (plant and controller control_period,
+    trajectory publish_period; an unset one is the default). Only files with a section for one of these
+    nodes are a loop's files; a value that is no number is left to that node's own check."""
+    if not any(a.section.rsplit("/", 1)[-1] in LOOP_PERIODS for a in assignments):
+        return
+    periods: dict[str, float] = {}
+    for node, key in LOOP_PERIODS.items():
+        given = resolve(assignments, f"/{node}", only={key}).get(key)
+        value = DEFAULT_PERIOD if given is None else given.value
+        if isinstance(value, int | float) and not isinstance(value, bool):
+            periods[f"{node}.{key}"] = float(value)
+    if len(set(periods.values())) > 1:
+        listed = ", ".join(f"'{k}' = {v:g}" for k, v in periods.items())
+        raise ParamError(f"parameter files give the loop different periods: {listed} (one period for all three)")
+
+
+def check_scenario_files(paths: Iterable[str | Path]) -> None:
+    """The checks across nodes of a set of parameter files (the loop period), as each node makes at start-up."""
+    check_loop_periods(_layers(paths))
+
+
+def command_line_values(argv: Sequence[str], node: str, fqn: str | None = None) -> dict[str, Any]:
+    """The raw values a node named ``node`` gets from its command line (``--ros-args`` with
+    ``--params-file`` and ``-p``), with the refusals of :func:`load_param_files` and the loop-period check.
+    ``fqn``: the node's fully qualified name, if known (else derived from the remaps)."""
+    args = parse_ros_args(argv)
+    values = {name: a.value for name, a in resolve(args.assignments, fqn or args.fully_qualified_name(node)).items()}
+    if node in LOOP_PERIODS:
+        check_loop_periods(args.assignments)
+    return values
+
+
+def validate_command_line(argv: Sequence[str], node: str, specs: Sequence[ParamSpec]) -> dict[str, ParamValue]:
+    """What ``node`` started with ``argv`` would run with, checked: ParamError naming the parameter otherwise."""
+    return validate_params(specs, command_line_values(argv, node), node)
 
 
 def dump_param_file(nodes: Mapping[str, Mapping[str, ParamValue]]) -> str:
@@ -173,5 +289,47 @@ def dump_param_file(nodes: Mapping[str, Mapping[str, ParamValue]]) -> str:
     Empty lists are left out: rcl cannot type `[]` and would hand the node no value; the node's
     default (also empty) applies instead.
     """
-    body = {n: {"ros__parameters": {k: x for k, x in v.items() if x != []}} for n, v in nodes.items()}
+    def plain(v: Any) -> Any:
+        return list(v) if isinstance(v, tuple) else v
+
+    body = {n: {"ros__parameters": {k: plain(x) for k, x in v.items() if plain(x) != []}} for n, v in nodes.items()}
     return yaml.safe_dump(body, sort_keys=False)
+
+
+# --- documentation ---------------------------------------------------------------------------------
+
+def constraint_text(spec: ParamSpec) -> str:
+    """The allowed values in words: the descriptor's additional_constraints and the README's table."""
+    parts = []
+    if spec.length is not None:
+        parts.append(f"{spec.length} elements")
+    if spec.choices:
+        parts.append("one of: " + ", ".join(_literal(c) for c in spec.choices))
+    if spec.min is not None or spec.max is not None:
+        lo = "-inf" if spec.min is None else f"{spec.min:g}"
+        hi = "inf" if spec.max is None else f"{spec.max:g}"
+        parts.append(f"{'each in ' if spec.kind.endswith('[]') else ''}[{lo}, {hi}]")
+    if spec.kind == "str[]":
+        parts.append("distinct, non-empty")
+    if spec.path == "read":
+        parts.append("an existing file, or empty")
+    if spec.path == "write":
+        parts.append("a file in an existing folder, or empty")
+    return "; ".join(parts)
+
+
+def _literal(v: Any) -> str:
+    if isinstance(v, bool):
+        return "true" if v else "false"
+    if isinstance(v, float) and math.isfinite(v):
+        return f"{v:g}"
+    if isinstance(v, list | tuple):
+        return "[" + ", ".join(_literal(x) for x in v) + "]"
+    return str(v) if v != "" else '""'
+
+
+def markdown_table(node: str, specs: Sequence[ParamSpec]) -> str:
+    """The README's table of one node's parameters: name, default, allowed values, meaning."""
+    rows = [f"| `{s.name}` | `{_literal(s.default)}` | {constraint_text(s) or 'any'} | "
+            f"{s.description}{'' if s.read_only else ' (settable at run time)'} |" for s in specs if not s.builtin]
+    return "\n".join([f"**{node}**", "", "| parameter | default | allowed | meaning |", "|---|---|---|---|", *rows])

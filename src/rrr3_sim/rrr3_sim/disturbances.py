@@ -3,18 +3,22 @@
 Each disturbance is a frozen value object, callable as ``d(t) -> ndarray (n,)`` in Nm, zero on
 the joints it does not act on and outside its window start <= t < stop. The paper's cases are
 a constant 5 Nm and a harmonic 2 sin(5 t) Nm on the actuated joints.
+
+The classes take their fields as documented and trust them (plant_params builds them from checked
+parameters; t is a float); ``disturbance_from_config`` is the boundary for a plain mapping and checks it.
 """
 
 from __future__ import annotations
 
 import math
-from collections.abc import Mapping, Sequence
+from collections.abc import Mapping
 from dataclasses import dataclass
-from numbers import Integral, Real
 from typing import Any, Protocol
 
 import numpy as np
 from numpy.typing import NDArray
+
+from rrr3_model import checks
 
 FloatArray = NDArray[np.float64]
 
@@ -30,42 +34,6 @@ class Disturbance(Protocol):
     def describe(self) -> str: ...
 
 
-def _real(name: str, value: object) -> float:
-    if isinstance(value, bool) or not isinstance(value, Real) or not math.isfinite(value):
-        raise ValueError(f"{name} must be a finite number, got {value!r}")
-    return float(value)
-
-
-def _joint_count(name: str, n: object) -> int:
-    if isinstance(n, bool) or not isinstance(n, Integral) or n < 1:
-        raise ValueError(f"{name} must be an integer >= 1, got {n!r}")
-    return int(n)
-
-
-def _joints(name: str, joints: object, n: int) -> tuple[int, ...]:
-    """A non-empty tuple of distinct joint indices in [0, n)."""
-    if isinstance(joints, str | bytes) or not isinstance(joints, Sequence) or not joints:
-        raise ValueError(f"{name} must be a non-empty list of joint indices, got {joints!r}")
-    out: list[int] = []
-    for j in joints:
-        if isinstance(j, bool) or not isinstance(j, Integral) or not 0 <= j < n:
-            raise ValueError(f"{name} entries must be joint indices in 0..{n - 1}, got {j!r}")
-        if int(j) in out:
-            raise ValueError(f"{name} lists joint {j} twice: {list(joints)!r}")
-        out.append(int(j))
-    return tuple(out)
-
-
-def _window(owner: str, start: object, stop: object) -> tuple[float, float]:
-    """(start, stop) with start finite and stop > start (stop may be +inf)."""
-    t0 = _real(f"{owner}.start", start)
-    if isinstance(stop, bool) or not isinstance(stop, Real) or math.isnan(stop):
-        raise ValueError(f"{owner}.stop must be a number (inf for never), got {stop!r}")
-    if not stop > t0:
-        raise ValueError(f"{owner}.stop must be greater than start={t0!r}, got {stop!r}")
-    return t0, float(stop)
-
-
 def _window_text(start: float, stop: float) -> str:
     if math.isinf(stop):
         return "" if start == 0.0 else f" from t = {start:g} s"
@@ -78,15 +46,11 @@ def _joints_text(joints: tuple[int, ...]) -> str:
 
 @dataclass(frozen=True)
 class NoDisturbance:
-    """tau_d = 0."""
+    """tau_d = 0 on n >= 1 joints."""
 
     n: int = 3
 
-    def __post_init__(self) -> None:
-        object.__setattr__(self, "n", _joint_count("NoDisturbance.n", self.n))
-
     def __call__(self, t: float) -> FloatArray:
-        _real("t", t)
         return np.zeros(self.n)
 
     def describe(self) -> str:
@@ -95,7 +59,10 @@ class NoDisturbance:
 
 @dataclass(frozen=True)
 class ConstantDisturbance:
-    """tau_d,j = magnitude (Nm) on each listed joint j while start <= t < stop."""
+    """tau_d,j = magnitude (Nm) on each listed joint j while start <= t < stop.
+
+    joints: distinct indices in [0, n); start finite, stop > start (inf: never stops).
+    """
 
     magnitude: float
     joints: tuple[int, ...] = (0, 1, 2)
@@ -103,17 +70,7 @@ class ConstantDisturbance:
     stop: float = math.inf
     n: int = 3
 
-    def __post_init__(self) -> None:
-        owner = "ConstantDisturbance"
-        object.__setattr__(self, "n", _joint_count(f"{owner}.n", self.n))
-        object.__setattr__(self, "magnitude", _real(f"{owner}.magnitude", self.magnitude))
-        object.__setattr__(self, "joints", _joints(f"{owner}.joints", self.joints, self.n))
-        start, stop = _window(owner, self.start, self.stop)
-        object.__setattr__(self, "start", start)
-        object.__setattr__(self, "stop", stop)
-
     def __call__(self, t: float) -> FloatArray:
-        t = _real("t", t)
         out = np.zeros(self.n)
         if self.start <= t < self.stop:
             out[list(self.joints)] = self.magnitude
@@ -127,7 +84,8 @@ class ConstantDisturbance:
 @dataclass(frozen=True)
 class HarmonicDisturbance:
     """tau_d,j = amplitude sin(omega (t - start) + phase) (Nm, rad/s, rad) on each listed
-    joint j while start <= t < stop; the paper's case is amplitude 2, omega 5."""
+    joint j while start <= t < stop; the paper's case is amplitude 2, omega 5. Fields as in
+    ConstantDisturbance."""
 
     amplitude: float
     omega: float
@@ -137,18 +95,7 @@ class HarmonicDisturbance:
     stop: float = math.inf
     n: int = 3
 
-    def __post_init__(self) -> None:
-        owner = "HarmonicDisturbance"
-        object.__setattr__(self, "n", _joint_count(f"{owner}.n", self.n))
-        for name in ("amplitude", "omega", "phase"):
-            object.__setattr__(self, name, _real(f"{owner}.{name}", getattr(self, name)))
-        object.__setattr__(self, "joints", _joints(f"{owner}.joints", self.joints, self.n))
-        start, stop = _window(owner, self.start, self.stop)
-        object.__setattr__(self, "start", start)
-        object.__setattr__(self, "stop", stop)
-
     def __call__(self, t: float) -> FloatArray:
-        t = _real("t", t)
         out = np.zeros(self.n)
         if self.start <= t < self.stop:
             out[list(self.joints)] = self.amplitude * math.sin(
@@ -165,23 +112,9 @@ class HarmonicDisturbance:
 
 @dataclass(frozen=True)
 class CompositeDisturbance:
-    """The sum of its parts (all with the same n)."""
+    """The sum of its parts (a non-empty tuple, all with the same n)."""
 
     parts: tuple[Disturbance, ...]
-
-    def __post_init__(self) -> None:
-        parts = self.parts
-        if isinstance(parts, str | bytes) or not isinstance(parts, Sequence) or not parts:
-            raise ValueError(f"CompositeDisturbance.parts must be a non-empty list, got {parts!r}")
-        for i, part in enumerate(parts):
-            if not callable(part) or not hasattr(part, "describe") or not hasattr(part, "n"):
-                raise ValueError(f"CompositeDisturbance.parts[{i}] is not a disturbance: {part!r}")
-            if part.n != parts[0].n:
-                raise ValueError(
-                    f"CompositeDisturbance.parts[{i}] acts on {part.n} joints, parts[0] on "
-                    f"{parts[0].n}"
-                )
-        object.__setattr__(self, "parts", tuple(parts))
 
     @property
     def n(self) -> int:
@@ -217,43 +150,46 @@ def disturbance_from_config(cfg: Mapping[str, Any], n: int = 3) -> Disturbance:
     ``stop`` may be omitted or None (never stops). Unknown types or keys, wrong value types,
     bad joint indices and stop <= start raise ValueError naming the key.
     """
-    n = _joint_count("n", n)
+    n = checks.number("'n' (number of joints)", n, integer=True, low=1)
     return _from_config(cfg, n, "disturbance")
 
 
 def _from_config(cfg: object, n: int, path: str) -> Disturbance:
     if not isinstance(cfg, Mapping):
-        raise ValueError(f"{path} must be a mapping with a 'type' key, got {cfg!r}")
+        raise ValueError(f"'{path}' must be a mapping with a 'type' key, got {cfg!r}")
     kind = cfg.get("type")
     if kind not in _KEYS:
-        raise ValueError(f"{path}.type must be one of {sorted(_KEYS)}, got {kind!r}")
+        raise ValueError(f"'{path}.type' must be one of {sorted(_KEYS)}, got {kind!r}")
     required, optional = _KEYS[kind]
     keys = set(cfg) - {"type"}
     unknown = keys - required - optional
     if unknown:
-        raise ValueError(f"{path}: unknown key(s) {sorted(unknown)} for type {kind!r}")
+        raise ValueError(f"'{path}': unknown key(s) {sorted(unknown)} for type {kind!r}")
     missing = required - keys
     if missing:
-        raise ValueError(f"{path}: missing key(s) {sorted(missing)} for type {kind!r}")
+        raise ValueError(f"'{path}': missing key(s) {sorted(missing)} for type {kind!r}")
     if kind == "none":
         return NoDisturbance(n=n)
     if kind == "sum":
-        parts = cfg["parts"]
-        if isinstance(parts, str | bytes) or not isinstance(parts, Sequence) or not parts:
-            raise ValueError(f"{path}.parts must be a non-empty list, got {parts!r}")
-        return CompositeDisturbance(
-            tuple(_from_config(p, n, f"{path}.parts[{i}]") for i, p in enumerate(parts))
-        )
-    kwargs: dict[str, Any] = {}
-    for key in keys:
-        value = cfg[key]
-        if key == "joints":
-            kwargs[key] = _joints(f"{path}.joints", value, n)
-        elif key == "stop" and value is None:
-            kwargs[key] = math.inf
-        elif key == "stop":
-            kwargs[key] = _window(path, cfg.get("start", 0.0), value)[1]
+        parts = checks.items(f"'{path}.parts'", cfg["parts"])
+        if not parts:
+            raise ValueError(f"'{path}.parts' must be a non-empty list, got {cfg['parts']!r}")
+        return CompositeDisturbance(tuple(_from_config(p, n, f"{path}.parts[{i}]") for i, p in enumerate(parts)))
+    kwargs: dict[str, Any] = {key: checks.number(f"'{path}.{key}'", cfg[key])
+                              for key in keys - {"joints", "stop"}}
+    if "joints" in keys:
+        joints = checks.items(f"'{path}.joints'", cfg["joints"])
+        if not joints:
+            raise ValueError(f"'{path}.joints' must be a non-empty list of joint indices, got {joints!r}")
+        checks.distinct(f"'{path}.joints'", joints)
+        kwargs["joints"] = tuple(checks.number(f"'{path}.joints[{i}]'", j, integer=True, low=0, high=n - 1)
+                                 for i, j in enumerate(joints))
+    stop = cfg.get("stop")
+    if stop is not None:
+        start = kwargs.get("start", 0.0)
+        if isinstance(stop, float) and math.isinf(stop) and stop > 0:
+            kwargs["stop"] = math.inf
         else:
-            kwargs[key] = _real(f"{path}.{key}", value)
+            kwargs["stop"] = checks.number(f"'{path}.stop'", stop, above=start)
     cls = ConstantDisturbance if kind == "constant" else HarmonicDisturbance
     return cls(n=n, **kwargs)

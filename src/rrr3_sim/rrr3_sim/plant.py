@@ -34,6 +34,11 @@ class PayloadChange:
 
 @dataclass(frozen=True)
 class PlantConfig:
+    """The plant's settings (plant_params checks them: control_period and physics_dt > 0 s, torque_limit
+    > 0 N m, working_mode signs +1/-1, margin in [0, 1)); ``backend`` is 'numba', 'numpy' or 'auto'
+    (numba where installed). Refused here, the one rule no single parameter's range can state:
+    physics_dt must divide control_period."""
+
     control_period: float = 1e-3  # s, one sample/command exchange
     physics_dt: float = 1e-3  # s, RK4 step; must divide control_period
     torque_limit: float = 100.0  # N m, actuator saturation per joint
@@ -41,19 +46,14 @@ class PlantConfig:
     working_mode: tuple[int, int, int] = DEFAULT_MODE
     singularity_margin: float = DEFAULT_MARGIN
     payload_changes: tuple[PayloadChange, ...] = field(default_factory=tuple)
+    backend: str = "auto"
 
     def __post_init__(self) -> None:
-        if not (self.control_period > 0 and np.isfinite(self.control_period)):
-            raise ValueError(f"'control_period' must be > 0, got {self.control_period!r}")
-        if not (self.physics_dt > 0 and np.isfinite(self.physics_dt)):
-            raise ValueError(f"'physics_dt' must be > 0, got {self.physics_dt!r}")
         n = self.control_period / self.physics_dt
         if abs(n - round(n)) > 1e-9 or round(n) < 1:
             raise ValueError(
                 f"'physics_dt' = {self.physics_dt} must divide 'control_period' = {self.control_period}"
             )
-        if not self.torque_limit > 0:
-            raise ValueError(f"'torque_limit' must be > 0, got {self.torque_limit!r}")
 
     @property
     def substeps(self) -> int:

@@ -19,9 +19,7 @@ from __future__ import annotations
 import math
 from collections import deque
 from collections.abc import Mapping
-from dataclasses import dataclass, fields
-from numbers import Integral, Real
-from typing import Any
+from dataclasses import dataclass
 
 import numpy as np
 from numpy.typing import ArrayLike, NDArray
@@ -32,42 +30,12 @@ FloatArray = NDArray[np.float64]
 CHANNELS = ("position", "velocity", "effort", "acceleration")
 
 
-def _real(name: str, value: object) -> float:
-    if isinstance(value, bool) or not isinstance(value, Real) or not math.isfinite(value):
-        raise ValueError(f"{name} must be a finite number, got {value!r}")
-    return float(value)
-
-
-def _nonnegative(name: str, value: object) -> float:
-    x = _real(name, value)
-    if x < 0.0:
-        raise ValueError(f"{name} must be >= 0, got {value!r}")
-    return x
-
-
-def _count(name: str, value: object, minimum: int) -> int:
-    if isinstance(value, bool) or not isinstance(value, Integral) or value < minimum:
-        raise ValueError(f"{name} must be an integer >= {minimum}, got {value!r}")
-    return int(value)
-
-
-def _vector(name: str, value: ArrayLike, n: int) -> FloatArray:
-    try:
-        arr = np.array(value, dtype=float)
-    except (TypeError, ValueError) as exc:
-        raise ValueError(f"{name} must be a sequence of {n} numbers, got {value!r}") from exc
-    if arr.shape != (n,):
-        raise ValueError(f"{name} must have shape ({n},), got shape {arr.shape}")
-    if not np.all(np.isfinite(arr)):
-        raise ValueError(f"{name} must be finite, got {arr.tolist()}")
-    return arr
-
-
 @dataclass(frozen=True)
 class SensorSpec:
     """One sensor's imperfections (units of the measured quantity; lag_tau in s).
 
-    All defaults: an ideal sensor.
+    All defaults: an ideal sensor. Contract (plant_params checks it): noise_std, resolution, lag_tau
+    finite and >= 0, bias finite, delay_samples an int >= 0.
     """
 
     noise_std: float = 0.0
@@ -76,28 +44,16 @@ class SensorSpec:
     lag_tau: float = 0.0
     delay_samples: int = 0
 
-    def __post_init__(self) -> None:
-        object.__setattr__(
-            self, "noise_std", _nonnegative("SensorSpec.noise_std", self.noise_std)
-        )
-        object.__setattr__(self, "bias", _real("SensorSpec.bias", self.bias))
-        object.__setattr__(
-            self, "resolution", _nonnegative("SensorSpec.resolution", self.resolution)
-        )
-        object.__setattr__(self, "lag_tau", _nonnegative("SensorSpec.lag_tau", self.lag_tau))
-        object.__setattr__(
-            self, "delay_samples", _count("SensorSpec.delay_samples", self.delay_samples, 0)
-        )
-
     @property
     def ideal(self) -> bool:
         return self == SensorSpec()
 
 
 class SensorChannel:
-    """One sensed quantity on n joints, sampled every dt (pipeline in the module docstring).
+    """One sensed quantity on n joints, sampled every dt > 0 s (pipeline in the module docstring).
 
-    ``rng`` is required when the spec has noise. ``name`` only labels error messages.
+    ``rng`` (a numpy Generator) is required when the spec has noise. ``sample`` takes the true value
+    as n floats.
     """
 
     def __init__(
@@ -106,19 +62,10 @@ class SensorChannel:
         dt: float,
         n: int = 3,
         rng: np.random.Generator | None = None,
-        name: str = "sensor",
     ) -> None:
-        if not isinstance(spec, SensorSpec):
-            raise ValueError(f"{name}: spec must be a SensorSpec, got {type(spec).__name__}")
-        dt = _real(f"{name}: dt", dt)
-        if dt <= 0.0:
-            raise ValueError(f"{name}: dt must be > 0, got {dt!r}")
-        if spec.noise_std > 0.0 and not isinstance(rng, np.random.Generator):
-            raise ValueError(f"{name}: rng (a numpy Generator) is required when noise_std > 0")
         self._spec = spec
-        self._n = _count(f"{name}: n", n, 1)
+        self._n = n
         self._rng = rng
-        self._name = name
         self._a = math.exp(-dt / spec.lag_tau) if spec.lag_tau > 0.0 else 0.0
         self._lagged: FloatArray | None = None
         self._history: deque[FloatArray] = deque()
@@ -133,14 +80,14 @@ class SensorChannel:
         if initial is None:
             self._lagged = None
             return
-        x = _vector(f"{self._name}: initial", initial, self._n)
+        x = np.array(initial, dtype=float)
         self._lagged = x
         self._history.extend(x.copy() for _ in range(self._spec.delay_samples))
 
     def sample(self, true_value: ArrayLike) -> FloatArray:
-        """The reading for this period's true value (a fresh array)."""
+        """The reading for this period's true value (a fresh array: it never aliases the input or the state)."""
         spec = self._spec
-        x = _vector(f"{self._name}: true value", true_value, self._n)
+        x = np.array(true_value, dtype=float)
         if self._lagged is None:
             self.reset(x)
         if self._a > 0.0:
@@ -152,31 +99,24 @@ class SensorChannel:
         if spec.bias != 0.0:
             x = x + spec.bias
         if spec.noise_std > 0.0:
-            x = x + spec.noise_std * self._rng.standard_normal(self._n)
+            x = x + spec.noise_std * self._rng.standard_normal(self._n)  # type: ignore[union-attr]
         if spec.resolution > 0.0:
             x = spec.resolution * np.round(x / spec.resolution)
         return x
 
 
 class SensorSuite:
-    """The four channels of CHANNELS, each with its own rng stream spawned from one seed.
+    """The four channels of CHANNELS, each with its own rng stream spawned from one seed (an int >= 0).
 
-    Channels missing from ``specs`` are ideal. The streams are assigned in CHANNELS order, so
-    a channel's noise does not depend on which other channels are noisy.
+    Channels missing from ``specs`` are ideal; ``specs`` and ``initial`` are keyed by CHANNELS names. The
+    streams are assigned in CHANNELS order, so a channel's noise does not depend on which other channels
+    are noisy.
     """
 
-    def __init__(
-        self, specs: Mapping[str, SensorSpec], dt: float, seed: int, n: int = 3
-    ) -> None:
-        if not isinstance(specs, Mapping):
-            raise ValueError(f"specs must be a mapping of channel name to SensorSpec, got {specs!r}")
-        _check_channel_names("specs", specs)
-        seed = _count("seed", seed, 0)
+    def __init__(self, specs: Mapping[str, SensorSpec], dt: float, seed: int, n: int = 3) -> None:
         streams = np.random.SeedSequence(seed).spawn(len(CHANNELS))
         self._channels = {
-            name: SensorChannel(
-                specs.get(name, SensorSpec()), dt, n, np.random.default_rng(stream), name
-            )
+            name: SensorChannel(specs.get(name, SensorSpec()), dt, n, np.random.default_rng(stream))
             for name, stream in zip(CHANNELS, streams, strict=True)
         }
 
@@ -187,48 +127,9 @@ class SensorSuite:
     def reset(self, initial: Mapping[str, ArrayLike] | None = None) -> None:
         """Restart every channel; those named in ``initial`` start at the given value."""
         initial = {} if initial is None else initial
-        _check_channel_names("initial", initial)
         for name, channel in self._channels.items():
             channel.reset(initial.get(name))
 
     def sample(self, true: Mapping[str, ArrayLike]) -> dict[str, FloatArray]:
-        """Readings for all four channels from the true values (all four required)."""
-        _check_channel_names("true", true)
-        missing = [name for name in CHANNELS if name not in true]
-        if missing:
-            raise ValueError(f"true values missing for channel(s) {missing}")
+        """Readings for all four channels from the true values (one per CHANNELS name)."""
         return {name: channel.sample(true[name]) for name, channel in self._channels.items()}
-
-
-def _check_channel_names(what: str, mapping: Mapping[str, Any]) -> None:
-    unknown = [key for key in mapping if key not in CHANNELS]
-    if unknown:
-        raise ValueError(f"{what}: unknown sensor channel(s) {unknown}; known: {list(CHANNELS)}")
-
-
-_SPEC_FIELDS = tuple(f.name for f in fields(SensorSpec))
-
-
-def sensor_specs_from_config(cfg: Mapping[str, Any]) -> dict[str, SensorSpec]:
-    """Specs for all four channels from e.g. ``{"position": {"resolution": 1e-4},
-    "effort": {"noise_std": 0.01}}``; channels left out are ideal. Unknown channels or spec
-    keys and bad values raise ValueError naming them.
-    """
-    if not isinstance(cfg, Mapping):
-        raise ValueError(f"sensors config must be a mapping of channel name, got {cfg!r}")
-    _check_channel_names("sensors", cfg)
-    specs: dict[str, SensorSpec] = {}
-    for name in CHANNELS:
-        entry = cfg.get(name, {})
-        if not isinstance(entry, Mapping):
-            raise ValueError(f"sensors.{name} must be a mapping of spec fields, got {entry!r}")
-        unknown = [key for key in entry if key not in _SPEC_FIELDS]
-        if unknown:
-            raise ValueError(
-                f"sensors.{name}: unknown key(s) {unknown}; known: {list(_SPEC_FIELDS)}"
-            )
-        try:
-            specs[name] = SensorSpec(**entry)
-        except ValueError as exc:
-            raise ValueError(f"sensors.{name}: {exc}") from exc
-    return specs

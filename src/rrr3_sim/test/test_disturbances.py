@@ -50,8 +50,7 @@ def test_values_are_fresh_arrays_and_objects_are_frozen():
 def test_other_joint_counts():
     d = ConstantDisturbance(1.0, joints=(4, 5), n=6)
     np.testing.assert_array_equal(d(0.0), [0, 0, 0, 0, 1, 1])
-    with pytest.raises(ValueError, match=r"parts\[1\] acts on 3 joints, parts\[0\] on 6"):
-        CompositeDisturbance((d, NoDisturbance()))
+    assert CompositeDisturbance((d, NoDisturbance(n=6))).n == 6
 
 
 def test_describe():
@@ -82,23 +81,25 @@ def test_from_config_builds_each_type():
 @pytest.mark.parametrize(
     ("cfg", "match"),
     [
-        ({"type": "ramp"}, "disturbance.type must be one of"),
-        ({"magnitude": 5.0}, "disturbance.type must be one of"),
+        ({"type": "ramp"}, "'disturbance.type' must be one of"),
+        ({"magnitude": 5.0}, "'disturbance.type' must be one of"),
         ({"type": "constant", "magnitude": 5.0, "omega": 1.0}, r"unknown key\(s\) \['omega'\]"),
         ({"type": "constant"}, r"missing key\(s\) \['magnitude'\]"),
-        ({"type": "constant", "magnitude": "5"}, "disturbance.magnitude must be a finite"),
-        ({"type": "constant", "magnitude": True}, "disturbance.magnitude must be a finite"),
-        ({"type": "harmonic", "amplitude": 2.0, "omega": math.nan}, "disturbance.omega"),
-        ({"type": "constant", "magnitude": 1.0, "joints": [3]}, "disturbance.joints entries"),
-        ({"type": "constant", "magnitude": 1.0, "joints": [0, 0]}, "lists joint 0 twice"),
-        ({"type": "constant", "magnitude": 1.0, "joints": []}, "disturbance.joints must be"),
-        ({"type": "constant", "magnitude": 1.0, "joints": "012"}, "disturbance.joints must be"),
-        ({"type": "constant", "magnitude": 1.0, "start": 2.0, "stop": 1.0}, "disturbance.stop"),
-        ({"type": "constant", "magnitude": 1.0, "start": 2.0, "stop": 2.0}, "disturbance.stop"),
-        ({"type": "constant", "magnitude": 1.0, "start": "0"}, "disturbance.start"),
-        ({"type": "sum", "parts": []}, "disturbance.parts must be a non-empty list"),
-        ({"type": "sum", "parts": [{"type": "x"}]}, r"disturbance.parts\[0\].type"),
-        ({"type": "sum", "parts": [5]}, r"disturbance.parts\[0\] must be a mapping"),
+        ({"type": "constant", "magnitude": "5"}, "'disturbance.magnitude' must be a number"),
+        ({"type": "constant", "magnitude": True}, "'disturbance.magnitude' must be a number"),
+        ({"type": "harmonic", "amplitude": 2.0, "omega": math.nan}, "'disturbance.omega' must be finite"),
+        ({"type": "constant", "magnitude": 1.0, "joints": [3]}, r"'disturbance.joints\[0\]' = 3 is above its max"),
+        ({"type": "constant", "magnitude": 1.0, "joints": [True]}, r"'disturbance.joints\[0\]' must be an integer"),
+        ({"type": "constant", "magnitude": 1.0, "joints": [0, 0]}, "lists 0 twice"),
+        ({"type": "constant", "magnitude": 1.0, "joints": []}, "'disturbance.joints' must be a non-empty list"),
+        ({"type": "constant", "magnitude": 1.0, "joints": "012"}, "'disturbance.joints' must be a list"),
+        ({"type": "constant", "magnitude": 1.0, "start": 2.0, "stop": 1.0}, "'disturbance.stop' = 1.0 must be above 2"),
+        ({"type": "constant", "magnitude": 1.0, "start": 2.0, "stop": 2.0}, "'disturbance.stop' = 2.0 must be above"),
+        ({"type": "constant", "magnitude": 1.0, "start": 1.0, "stop": 0.5}, "'disturbance.stop' = 0.5 must be above"),
+        ({"type": "constant", "magnitude": 1.0, "start": "0"}, "'disturbance.start' must be a number"),
+        ({"type": "sum", "parts": []}, "'disturbance.parts' must be a non-empty list"),
+        ({"type": "sum", "parts": [{"type": "x"}]}, r"'disturbance.parts\[0\].type'"),
+        ({"type": "sum", "parts": [5]}, r"'disturbance.parts\[0\]' must be a mapping"),
     ],
 )
 def test_bad_config_names_the_key(cfg, match):
@@ -106,14 +107,6 @@ def test_bad_config_names_the_key(cfg, match):
         disturbance_from_config(cfg)
 
 
-def test_bad_direct_construction():
-    with pytest.raises(ValueError, match=r"ConstantDisturbance.stop must be greater"):
-        ConstantDisturbance(1.0, start=1.0, stop=0.5)
-    with pytest.raises(ValueError, match=r"HarmonicDisturbance.joints entries"):
-        HarmonicDisturbance(1.0, 1.0, joints=(True,))
-    with pytest.raises(ValueError, match=r"NoDisturbance.n"):
-        NoDisturbance(n=0)
-    with pytest.raises(ValueError, match=r"parts\[0\] is not a disturbance"):
-        CompositeDisturbance((1.0,))
-    with pytest.raises(ValueError, match="t must be a finite number"):
-        ConstantDisturbance(1.0)(math.nan)
+def test_bad_joint_count_is_refused():
+    with pytest.raises(ValueError, match=r"'n' \(number of joints\) = 0 is below its minimum 1"):
+        disturbance_from_config({"type": "none"}, n=0)

@@ -8,9 +8,9 @@ from rrr3_model.dynamics import forward_dynamics
 from rrr3_model.kinematics import SingularityError, inverse_kinematics
 from rrr3_model.params import paper_robot
 from rrr3_ros.param_spec import ParamError
-from rrr3_sim.disturbances import ConstantDisturbance
+from rrr3_sim.disturbances import CompositeDisturbance, ConstantDisturbance
 from rrr3_sim.plant import PayloadChange, Plant, PlantConfig
-from rrr3_sim.plant_params import disturbance_config, plant_setup
+from rrr3_sim.plant_params import plant_setup
 
 POSE = (0.5, 0.3, 0.0)
 
@@ -83,8 +83,8 @@ def test_bad_commands_and_configs_are_refused():
         p.step(np.array([1.0, 2.0]))
     with pytest.raises(ValueError, match="must divide"):
         PlantConfig(control_period=1e-3, physics_dt=3e-4)
-    with pytest.raises(ValueError, match="torque_limit"):
-        PlantConfig(torque_limit=0.0)
+    with pytest.raises(ParamError, match=r"'plant_node.torque_limit' = 0.0 is below its minimum"):
+        plant_setup({"torque_limit": 0.0})
 
 
 def test_parameters_map_onto_the_core():
@@ -94,7 +94,7 @@ def test_parameters_map_onto_the_core():
     np.testing.assert_allclose(d(0.1), [5.0, 5.0, 2.0 * np.sin(0.5)])
     assert setup.robot.gravity[1] == -9.81
     assert setup.config.payload_changes[0].mass == 0.5
-    assert disturbance_config(setup.params)["type"] == "sum"
+    assert isinstance(d, CompositeDisturbance) and len(d.parts) == 2
     with pytest.raises(ParamError, match=r"plant_node\.disturbance\.constant"):
         plant_setup({"disturbance.constant": [5.0, 5.0]})
     with pytest.raises(ParamError, match=r"unknown parameter 'plant_node\.gravit'"):

@@ -1,14 +1,7 @@
 import math
 
 import numpy as np
-import pytest
-from rrr3_sim.sensors import (
-    CHANNELS,
-    SensorChannel,
-    SensorSpec,
-    SensorSuite,
-    sensor_specs_from_config,
-)
+from rrr3_sim.sensors import CHANNELS, SensorChannel, SensorSpec, SensorSuite
 
 DT = 1e-3
 ZERO3 = np.zeros(3)
@@ -132,48 +125,8 @@ def test_suite_reset_sets_initial_values_per_channel():
     assert suite.specs["velocity"].delay_samples == 1 and suite.specs["position"].ideal
 
 
-def test_specs_from_config():
-    specs = sensor_specs_from_config(
-        {"position": {"resolution": 1e-4}, "effort": {"noise_std": 0.01, "delay_samples": 2}}
-    )
-    assert set(specs) == set(CHANNELS)
-    assert specs["position"] == SensorSpec(resolution=1e-4)
-    assert specs["effort"] == SensorSpec(noise_std=0.01, delay_samples=2)
-    assert specs["velocity"].ideal and specs["acceleration"].ideal
-
-
-@pytest.mark.parametrize(
-    ("cfg", "match"),
-    [
-        ({"torque": {}}, r"unknown sensor channel\(s\) \['torque'\]"),
-        ({"effort": {"noise": 0.1}}, r"sensors.effort: unknown key\(s\) \['noise'\]"),
-        ({"effort": {"noise_std": -0.1}}, "sensors.effort: SensorSpec.noise_std must be >= 0"),
-        ({"position": {"delay_samples": 1.5}}, "SensorSpec.delay_samples must be an integer"),
-        ({"position": {"delay_samples": True}}, "SensorSpec.delay_samples must be an integer"),
-        ({"position": {"bias": "0.1"}}, "SensorSpec.bias must be a finite number"),
-        ({"position": {"lag_tau": math.inf}}, "SensorSpec.lag_tau must be a finite number"),
-        ({"position": 0.1}, "sensors.position must be a mapping"),
-    ],
-)
-def test_bad_config_names_the_key(cfg, match):
-    with pytest.raises(ValueError, match=match):
-        sensor_specs_from_config(cfg)
-
-
-def test_bad_use_is_refused():
-    with pytest.raises(ValueError, match=r"rng .* is required when noise_std > 0"):
-        SensorChannel(SensorSpec(noise_std=0.1), DT)
-    with pytest.raises(ValueError, match="dt must be > 0"):
-        SensorChannel(SensorSpec(), 0.0)
-    with pytest.raises(ValueError, match="effort: true value must have shape"):
-        SensorSuite({}, DT, seed=0).sample({**dict.fromkeys(CHANNELS, ZERO3), "effort": [0, 0]})
-    with pytest.raises(ValueError, match=r"missing for channel\(s\) \['acceleration'\]"):
-        SensorSuite({}, DT, seed=0).sample({name: np.zeros(3) for name in CHANNELS[:3]})
-    with pytest.raises(ValueError, match="initial: unknown sensor channel"):
-        SensorSuite({}, DT, seed=0).reset({"force": np.zeros(3)})
-    with pytest.raises(ValueError, match="specs: unknown sensor channel"):
-        SensorSuite({"encoder": SensorSpec()}, DT, seed=0)
-    with pytest.raises(ValueError, match="seed must be an integer >= 0"):
-        SensorSuite({}, DT, seed=-1)
-    with pytest.raises(ValueError, match="position: true value must be finite"):
-        SensorSuite({}, DT, seed=0).sample({name: [np.nan, 0, 0] for name in CHANNELS})
+def test_reading_is_a_fresh_array_even_when_ideal():
+    x = np.array([0.1, 0.2, 0.3])
+    out = SensorChannel(SensorSpec(), DT).sample(x)
+    out[0] = 9.0
+    assert x[0] == 0.1

@@ -3,6 +3,10 @@
 The paper traces a triangle and a rectangle but gives no vertices; the defaults below sit around the
 centroid of the base triangle O1 O2 O3 (eq. 7), where both singularity measures of the paper's robot
 stay above 0.45 in the default working mode (see the package README for the numbers).
+
+The constructors check the geometry, which no parameter range can express (PathError naming the
+argument or vertex); phi and the scalar arguments are checked where they enter (trajectory_params for
+the node, rrr3_model.checks in the helpers below).
 """
 
 from __future__ import annotations
@@ -13,6 +17,8 @@ from functools import cached_property
 from typing import Any
 
 import numpy as np
+
+from rrr3_model import checks
 
 # Centroid of the paper's base joints O1=(0,0), O2=(1,0), O3=(1/2, sqrt(3)/2) (eq. 7).
 BASE_CENTROID: tuple[float, float] = (0.5, math.sqrt(3.0) / 6.0)
@@ -32,7 +38,8 @@ class Polygon:
     """Vertices (n, 2) in m visited in order with phi (rad) held constant; `closed` adds the edge back to vertex 1.
 
     The array is validated and stored read-only: finite, n >= 3, no edge shorter than MIN_EDGE,
-    and not all vertices on one line. Equality is identity (arrays have no single truth value).
+    and not all vertices on one line. phi is a finite float. Equality is identity (arrays have no
+    single truth value).
     """
 
     vertices: np.ndarray
@@ -40,10 +47,7 @@ class Polygon:
     closed: bool = True
 
     def __post_init__(self) -> None:
-        if not isinstance(self.closed, bool):
-            raise PathError(f"'closed' must be a bool, got {self.closed!r}")
         object.__setattr__(self, "vertices", _check_vertices(self.vertices, self.closed))
-        object.__setattr__(self, "phi", _finite("phi", self.phi))
 
     @cached_property
     def waypoints(self) -> np.ndarray:
@@ -77,9 +81,7 @@ class Polygon:
 
         Every vertex is included. Also returns the arc length (k,) of each pose from the start.
         """
-        step = _finite("step", step)
-        if step <= 0.0:
-            raise PathError(f"'step' must be > 0, got {step}")
+        step = checks.number("'step'", step, above=0.0, error=PathError)
         pts, arcs = [], []
         start = 0.0
         for p0, e, length in zip(self.waypoints[:-1], self.edge_vectors, self.edge_lengths, strict=True):
@@ -95,14 +97,6 @@ class Polygon:
 def _read_only(a: np.ndarray) -> np.ndarray:
     a.setflags(write=False)
     return a
-
-
-def _finite(name: str, value: Any) -> float:
-    if isinstance(value, bool) or not isinstance(value, (int, float, np.integer, np.floating)):
-        raise PathError(f"'{name}' must be a number, got {value!r}")
-    if not math.isfinite(value):
-        raise PathError(f"'{name}' must be finite, got {value!r}")
-    return float(value)
 
 
 def _check_vertices(vertices: Any, closed: bool) -> np.ndarray:
@@ -144,9 +138,7 @@ def _point(name: str, value: Any) -> np.ndarray:
 def default_triangle_vertices(centre: Any = BASE_CENTROID, side: float = DEFAULT_TRIANGLE_SIDE) -> np.ndarray:
     """Equilateral triangle with centroid `centre`, horizontal base, counter-clockwise from the lower-left vertex."""
     c = _point("centre", centre)
-    side = _finite("side", side)
-    if side <= 0.0:
-        raise PathError(f"'side' must be > 0, got {side}")
+    side = checks.number("'side'", side, above=0.0, error=PathError)
     h = side / (2.0 * math.sqrt(3.0))  # inradius: centroid to base edge
     return c + np.array([[-side / 2.0, -h], [side / 2.0, -h], [0.0, 2.0 * h]])
 

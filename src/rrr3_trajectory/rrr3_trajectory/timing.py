@@ -9,11 +9,14 @@ given duration. With u = (t - t_k) / T_k in [0, 1] and a scaling s(u):
   position, velocity and acceleration are continuous; the peak speed is 15/8 of L_k / T_k.
 The platform waits `hold` seconds at vertex 1, runs `repetitions` laps, then holds the last waypoint
 with zero velocity. Before t = 0 it is at vertex 1 at rest too. phi is constant throughout.
+
+A TimingLaw takes its fields as documented (trajectory_params checks them for the node and the offline
+runner); the functions below refuse only what a TimingLaw alone cannot know (a law that does not fit the
+path, a time that is not finite).
 """
 
 from __future__ import annotations
 
-import math
 from collections.abc import Sequence
 from dataclasses import dataclass
 from typing import Any
@@ -30,21 +33,11 @@ class TimingError(ValueError):
     """A timing law is invalid or does not fit the path (the message names the argument)."""
 
 
-def _positive(name: str, value: Any, allow_zero: bool = False) -> float:
-    if isinstance(value, bool) or not isinstance(value, (int, float, np.integer, np.floating)):
-        raise TimingError(f"'{name}' must be a number, got {value!r}")
-    v = float(value)
-    if not math.isfinite(v) or v < 0.0 or (v == 0.0 and not allow_zero):
-        raise TimingError(f"'{name}' must be finite and {'>=' if allow_zero else '>'} 0, got {value!r}")
-    return v
-
-
 @dataclass(frozen=True)
 class TimingLaw:
-    """How a path is timed. Give `speed` (m/s) or `duration` (s per edge: one value, or one per edge).
-
-    With neither, speed = DEFAULT_SPEED. `repetitions` laps (> 1 only on a closed path), after a `hold` (s)
-    at vertex 1.
+    """How a path is timed. Give `speed` (m/s, > 0) or `duration` (s per edge, > 0: one value, or one per
+    edge; it wins over `speed`). With neither, speed = DEFAULT_SPEED. `kind` is one of TIMING_LAWS;
+    `repetitions` (an int >= 1) laps, > 1 only on a closed path, after a `hold` (s, >= 0) at vertex 1.
     """
 
     kind: str = "constant_speed"
@@ -54,25 +47,12 @@ class TimingLaw:
     hold: float = 0.0
 
     def __post_init__(self) -> None:
-        if self.kind not in TIMING_LAWS:
-            raise TimingError(f"'kind' must be one of {list(TIMING_LAWS)}, got {self.kind!r}")
-        if self.speed is not None and self.duration is not None:
-            raise TimingError("give either 'speed' or 'duration', not both")
         if self.duration is None:
-            speed = DEFAULT_SPEED if self.speed is None else self.speed
-            object.__setattr__(self, "speed", _positive("speed", speed))
-        elif isinstance(self.duration, (Sequence, np.ndarray)) and not isinstance(self.duration, str):
-            durations = tuple(_positive(f"duration[{i}]", d) for i, d in enumerate(self.duration))
-            if not durations:
-                raise TimingError("'duration' must hold one value per edge, got an empty sequence")
-            object.__setattr__(self, "duration", durations)
+            object.__setattr__(self, "speed", DEFAULT_SPEED if self.speed is None else float(self.speed))
+        elif isinstance(self.duration, Sequence | np.ndarray):
+            object.__setattr__(self, "duration", tuple(float(d) for d in self.duration))
         else:
-            object.__setattr__(self, "duration", _positive("duration", self.duration))
-        reps = self.repetitions
-        if isinstance(reps, bool) or not isinstance(reps, (int, np.integer)) or reps < 1:
-            raise TimingError(f"'repetitions' must be an integer >= 1, got {reps!r}")
-        object.__setattr__(self, "repetitions", int(reps))
-        object.__setattr__(self, "hold", _positive("hold", self.hold, allow_zero=True))
+            object.__setattr__(self, "duration", float(self.duration))
 
 
 def edge_durations(path: Polygon, law: TimingLaw) -> np.ndarray:

@@ -1,39 +1,70 @@
-"""trajectory_node's parameters: the path keys of `config.DEFAULTS` plus the node's own, as ParamSpecs."""
+"""trajectory_node's parameters (one schema: ROS names, defaults, ranges, meaning), the node's own and the
+path's, and their mapping onto the trajectory core."""
 
 from __future__ import annotations
 
+import math
 from collections.abc import Mapping
+from dataclasses import dataclass
 from typing import Any
 
+from rrr3_model.kinematics import DEFAULT_MODE
 from rrr3_model.params import RobotParams
-from rrr3_ros.param_spec import ParamSpec, validate_params
+from rrr3_ros.param_spec import DEFAULT_PERIOD, TIMING_MODES, ParamGroup, ParamSpec, param
 
-from rrr3_trajectory.config import DEFAULTS, DESCRIPTIONS, trajectory_from_config
+from rrr3_trajectory.config import PATHS, trajectory_from_config
 from rrr3_trajectory.setpoints import TrajectoryGenerator
+from rrr3_trajectory.timing import DEFAULT_SPEED, TIMING_LAWS
 
-NODE_PARAMS: tuple[ParamSpec, ...] = (
-    ParamSpec("joint_names", ["joint1", "joint2", "joint3"], "actuated joints, in setpoint order", length=3),
-    ParamSpec("timing_mode", "lockstep", "lockstep: one setpoint per /clock tick; realtime: wall-clock timer",
-              choices=("lockstep", "realtime")),
-    ParamSpec("publish_period", 0.001, "setpoint period, s: the realtime timer's period; in lockstep the "
-              "look-ahead (must equal the plant's control_period)", min=1e-5, max=1.0),
-    ParamSpec("stats_file", "", "write a JSON summary (messages published) here at exit"),
-    ParamSpec("min_subscribers", 1, "lockstep: publish no setpoint before joint_setpoint has this many readers "
-              "(the controller, and a recorder that must not miss the first ones)", min=0),
-    ParamSpec("robot_file", "", "robot YAML file; empty = the paper's robot"),
-)
-PATH_PARAMS: tuple[ParamSpec, ...] = tuple(
-    ParamSpec(k, [float(x) for x in v] if k in ("vertices", "edge_durations") else v, DESCRIPTIONS[k])
-    for k, v in DEFAULTS.items()
-)
-TRAJECTORY_PARAMS = NODE_PARAMS + PATH_PARAMS
+MAX_SPEED = 1.0  # m/s: a sanity bound, 20x the default
+MAX_REPETITIONS = 1000
+MAX_HOLD = 3600.0  # s
+# The path's parameters, handed to trajectory_from_config.
+PATH_KEYS = ("path", "vertices", "phi", "timing", "speed", "edge_durations", "repetitions", "hold", "margin",
+             "working_mode")
+
+
+@dataclass(frozen=True)
+class TrajectoryParams(ParamGroup):
+    joint_names: tuple[str, ...] = param(["joint1", "joint2", "joint3"], "actuated joints, in setpoint order",
+                                         length=3)
+    timing_mode: str = param("lockstep", "lockstep: one setpoint per /clock tick; realtime: wall-clock timer",
+                             choices=TIMING_MODES)
+    publish_period: float = param(DEFAULT_PERIOD, "setpoint period, s: the realtime timer's period; in lockstep "
+                                  "the look-ahead (must equal the plant's control_period)", min=1e-5, max=1.0)
+    stats_file: str = param("", "write a JSON summary (messages published) here at exit", path="write")
+    min_subscribers: int = param(1, "lockstep: publish no setpoint before joint_setpoint has this many readers "
+                                 "(the controller, and a recorder that must not miss the first ones)", min=0,
+                                 max=100)
+    robot_file: str = param("", "robot YAML file; empty = the paper's robot", path="read")
+    path: str = param("triangle", "shape traced by the platform centre", choices=PATHS)
+    vertices: tuple[float, ...] = param([], "flat list [x1, y1, x2, y2, ...] in m: 6 numbers for a triangle, 8 "
+                                        "for a rectangle (right angles); empty = the default shape around the "
+                                        "base centroid (see README)", min=-10.0, max=10.0)
+    phi: float = param(0.0, "constant platform orientation, rad", min=-math.pi, max=math.pi)
+    timing: str = param("constant_speed", "timing law along each edge", choices=TIMING_LAWS)
+    speed: float = param(DEFAULT_SPEED, "m/s: edge k takes length_k / speed (ignored when edge_durations is set)",
+                         min=1e-4, max=MAX_SPEED)
+    edge_durations: tuple[float, ...] = param([], "s per edge, one per edge (3 or 4); empty = derived from speed",
+                                              min=1e-3, max=MAX_HOLD)
+    repetitions: int = param(1, "number of laps", min=1, max=MAX_REPETITIONS)
+    hold: float = param(0.0, "s at rest on vertex 1 before the first lap", min=0.0, max=MAX_HOLD)
+    margin: float = param(0.1, "least parallel and serial singularity measure allowed along the path", min=0.0,
+                          max=0.99)
+    working_mode: tuple[int, ...] = param(list(DEFAULT_MODE), "elbow sign per leg (theta_i = alpha_i + s_i psi_i)",
+                                          length=3, choices=(-1, 1))
+
+
+TRAJECTORY_PARAMS: tuple[ParamSpec, ...] = TrajectoryParams.specs()
 
 
 def path_config(values: Mapping[str, Any]) -> dict[str, Any]:
-    return {s.name: values[s.name] for s in PATH_PARAMS}
+    """The path's parameters of checked trajectory_node values (what trajectory_from_config takes)."""
+    return {k: values[k] for k in PATH_KEYS}
 
 
 def trajectory_setup(values: Mapping[str, Any], robot: RobotParams) -> TrajectoryGenerator:
-    """Validate trajectory_node parameters and build the (checked) generator; errors name the key."""
-    p = validate_params(TRAJECTORY_PARAMS, values, "trajectory_node")
-    return trajectory_from_config(path_config(p), robot)
+    """Check trajectory_node parameters (a TrajectoryParams, or a mapping of ROS names; ParamError naming the
+    parameter) and build the checked generator."""
+    p = values if isinstance(values, TrajectoryParams) else TrajectoryParams.from_values(values, "trajectory_node")
+    return trajectory_from_config(p, robot)

@@ -126,17 +126,14 @@ def test_bad_vertices_refused(vertices, message):
 @pytest.mark.parametrize(
     ("make", "message"),
     [
-        (lambda: Polygon(default_triangle_vertices(), phi=math.inf), "'phi' must be finite"),
-        (lambda: Polygon(default_triangle_vertices(), phi="0"), "'phi' must be a number"),
-        (lambda: Polygon(default_triangle_vertices(), closed=1), "'closed' must be a bool"),
         (lambda: triangle(rectangle().vertices), "a triangle needs 3 vertices, got 4"),
         (lambda: rectangle(vertices=triangle().vertices), "a rectangle needs 4 vertices, got 3"),
         (lambda: rectangle(size=(0.2, 0.0)), "'size' must be positive"),
         (lambda: rectangle(size=(0.2,)), "'size' must be two finite numbers"),
         (lambda: rectangle(centre=(0.5, 0.3), corner=(0.4, 0.2)), "either 'centre' or 'corner'"),
         (lambda: rectangle(centre=(0.5, 0.3), vertices=rectangle().vertices), "either 'vertices'"),
-        (lambda: default_triangle_vertices(side=-0.1), "'side' must be > 0"),
-        (lambda: triangle().sample(0.0), "'step' must be > 0"),
+        (lambda: default_triangle_vertices(side=-0.1), "'side' = -0.1 must be above 0"),
+        (lambda: triangle().sample(0.0), "'step' = 0.0 must be above 0"),
     ],
 )
 def test_bad_arguments_refused(make, message):

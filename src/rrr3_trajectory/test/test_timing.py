@@ -147,26 +147,9 @@ def test_durations_by_speed_scalar_or_per_edge():
     np.testing.assert_allclose(times, [0.5, 1.5, 3.5, 6.5])
 
 
-@pytest.mark.parametrize(
-    ("kwargs", "message"),
-    [
-        ({"kind": "linear"}, "'kind' must be one of"),
-        ({"speed": 0.0}, "'speed' must be finite and > 0"),
-        ({"speed": float("nan")}, "'speed' must be finite"),
-        ({"speed": "fast"}, "'speed' must be a number"),
-        ({"speed": 0.1, "duration": 2.0}, "either 'speed' or 'duration'"),
-        ({"duration": -1.0}, "'duration' must be finite and > 0"),
-        ({"duration": [1.0, 0.0, 1.0]}, r"'duration\[1\]' must be finite and > 0"),
-        ({"duration": []}, "one value per edge"),
-        ({"repetitions": 0}, "'repetitions' must be an integer >= 1"),
-        ({"repetitions": 2.0}, "'repetitions' must be an integer"),
-        ({"repetitions": True}, "'repetitions' must be an integer"),
-        ({"hold": -0.1}, "'hold' must be finite and >= 0"),
-    ],
-)
-def test_bad_timing_law_refused(kwargs, message):
-    with pytest.raises(TimingError, match=message):
-        TimingLaw(**kwargs)
+def test_law_keeps_its_normalised_fields():
+    assert TimingLaw(duration=[1, 2, 3]).duration == (1.0, 2.0, 3.0)
+    assert TimingLaw(duration=2).duration == 2.0 and TimingLaw(speed=1).speed == 1.0
 
 
 def test_law_not_fitting_the_path_refused():
