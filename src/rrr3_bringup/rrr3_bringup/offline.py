@@ -8,7 +8,7 @@ so the ROS run can be checked against it to 1e-9 rad.
 
 from __future__ import annotations
 
-from collections.abc import Callable, Mapping, Sequence
+from collections.abc import Callable, Mapping
 from dataclasses import dataclass
 from pathlib import Path
 from typing import Any
@@ -17,7 +17,7 @@ import numpy as np
 from rrr3_control.controller import ControllerConfig, JointController, JointMeasurement, JointSetpoint
 from rrr3_control.controller_params import controller_config
 from rrr3_model.kinematics import SingularityError
-from rrr3_ros.param_spec import load_param_files, validate_params
+from rrr3_ros.param_spec import check_scenario_files, load_param_files, validate_params
 from rrr3_ros.timebase import wire_time
 from rrr3_sim.plant_params import PlantSetup, plant_setup
 from rrr3_trajectory.setpoints import TrajectoryGenerator
@@ -52,7 +52,12 @@ NODES = ("plant_node", "controller_node", "trajectory_node")
 
 
 def load_scenario(scenario: Scenario) -> ScenarioSetup:
-    """Validate every node's parameters of a scenario (errors name the file's key) and build the cores."""
+    """Validate every node's parameters of a scenario (errors name the file's key) and build the cores.
+
+    The files are read and layered as the nodes read them (rrr3_ros.param_spec), with the same refusals,
+    the loop period agreeing across the nodes' sections included: offline and ROS accept the same files.
+    """
+    check_scenario_files(scenario.param_files)
     return setup_from_params(scenario, {node: load_param_files(scenario.param_files, node) for node in NODES})
 
 
@@ -132,6 +137,3 @@ def run_offline(setup: ScenarioSetup, n_samples: int | None = None,
     return RunData(name=setup.scenario.name, t=np.array(t), status=status, message=message,
                    q_des=sps.q[:last].copy(), qd_des=sps.qd[:last].copy(), pose_des=sps.pose[:last].copy(), **logged)
 
-
-def run_scenarios(scenarios: Sequence[Scenario]) -> list[RunData]:
-    return [run_offline(load_scenario(s)) for s in scenarios]

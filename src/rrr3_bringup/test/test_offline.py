@@ -105,6 +105,9 @@ def _bad(tmp_path: Path, text: str) -> Scenario:
         ("plant_node:\n  ros__parameters:\n    physics_dt: 0.0003\n", "must divide 'control_period'"),
         ("plant_node:\n  parameters: {}\n", "exactly one key 'ros__parameters'"),
         ("plant_node: [\n", "not valid YAML"),
+        ("trajectory_node:\n  ros__parameters:\n    publish_period: 0.002\n",
+         "parameter files give the loop different periods: 'plant_node.control_period' = 0.001, "
+         "'controller_node.control_period' = 0.001, 'trajectory_node.publish_period' = 0.002"),
     ],
 )
 def test_bad_scenario_file_is_refused_naming_the_key(tmp_path, text, message):
