@@ -29,6 +29,12 @@ from rrr3_model.params import RobotParams
 
 TorqueInput = np.ndarray | Callable[[float], np.ndarray]
 DEFAULT_MARGIN = 0.02  # singularity measure (0 singular, 1 isotropic) at which integration stops
+# The smallest margin allowed. Near a parallel singularity two assembly modes of the platform come together;
+# with margin 0 the integration steps past it, Newton's forward kinematics converges onto the other mode and
+# the run goes on 0.36-2.8 rad from the truth without a word. Measured (four falls into a singularity under
+# gravity, the 1 ms step against a 10 us reference): from margin 0.002 on both stop at the same sample with
+# |theta| agreeing to 1e-7 rad; below it the 1 ms step crosses a dip the reference stops at. 0.005 keeps 2.5x.
+MIN_MARGIN = 0.005
 BACKENDS = ("auto", "numpy", "numba")
 
 
@@ -60,9 +66,13 @@ def _fast() -> ModuleType:
 
 
 def check_margin(margin: float) -> None:
-    """The singularity margin of `rk4_step`: in [0, 1) (a measure is 0 at a singularity, 1 at best)."""
-    if not (0.0 <= margin < 1.0):
-        raise ValueError(f"'margin' must lie in [0, 1), got {margin!r}")
+    """The singularity margin of `rk4_step`: in [MIN_MARGIN, 1) (a measure is 0 at a singularity, 1 at best)."""
+    if not (MIN_MARGIN <= margin < 1.0):
+        raise ValueError(
+            f"'margin' must lie in [{MIN_MARGIN}, 1), got {margin!r}: below {MIN_MARGIN} a 1 ms step can cross the "
+            "region where two assembly modes nearly meet, and the forward kinematics then tracks the other one "
+            "(a mechanism that does not exist) instead of stopping"
+        )
 
 
 @dataclass(frozen=True)

@@ -167,3 +167,9 @@ def test_stretched_leg_is_reachable_only_up_to_full_length(robot):
     inverse_kinematics(robot, stretched_leg_pose(robot, 1.0 - 1e-9))
     with pytest.raises(kinematics.UnreachablePoseError, match="leg 1"):
         inverse_kinematics(robot, stretched_leg_pose(robot, 1.0 + 1e-9))
+
+
+@pytest.mark.parametrize("margin", [0.0, 0.001, 0.00499])
+def test_rk4_margin_below_the_safe_minimum_is_refused_with_the_reason(robot, margin):
+    with pytest.raises(ValueError, match=r"'margin' must lie in \[0.005, 1\).*tracks the other one"):
+        integrate.rk4_step(robot, state(robot), np.zeros(3), 1e-3, margin=margin, backend=BACKEND)
