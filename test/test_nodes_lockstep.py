@@ -1,52 +1,165 @@
-"""Lockstep ROS runs of the three node processes against the offline runner (no ROS).
+"""Lockstep ROS runs against the offline runner (no ROS): bit for bit, whatever the load.
 
-For each of the 12 paper scenarios, a short lockstep run (plant `duration`) recorded by an in-test
-subscriber must reproduce the offline runner's sample k (stamp t_k = k * control_period) to 1e-9:
-joint angles, velocities and sensed torques, the controller's commands and the platform pose.
-Two lockstep runs of one scenario must give identical decoded data.
+Every paper scenario through the runner (composed: one process; separate: one per node), recorded and
+read back, must equal the offline run sample by sample (max |dq| = 0). The README's manual example
+(the three node executables started by hand) must do the same beside two CPU hogs and with its
+controller paused for 0.5 s, with no safe stop; a lost command is recovered; a dead controller fails
+the run loudly instead of deadlocking it.
 """
 
 from __future__ import annotations
 
+import signal
+import time
+from pathlib import Path
+
 import numpy as np
 import pytest
+from loop_helpers import CpuHogs, assert_equals_offline, joint_state_values, offline_for, paper_files
+from rrr3_bringup.analysis import load_run
+from rrr3_bringup.experiment import run_scenario
 from rrr3_bringup.matrix import paper_matrix, scenario
 from rrr3_bringup.offline import Scenario
+from rrr3_ros.loop_protocol import EXIT_FAILED
+from rrr3_ros.messages import joint_state
+from rrr3_ros.qos import data_qos
+from sensor_msgs.msg import JointState
 
-DURATION = 0.2  # s of sim time per run: 200 control periods
-TOL = 1e-9  # rad (and rad/s, N m for the other channels)
+DURATION = 0.3  # s of sim time per run: 301 samples
 
 
 @pytest.mark.parametrize("sc", paper_matrix(), ids=lambda s: s.name)
-def test_lockstep_reproduces_offline(loop, reference, sc: Scenario) -> None:
-    """ROS lockstep run == offline run of the same scenario, sample by sample, to 1e-9."""
-    ref = reference(sc, DURATION)
-    assert np.allclose(ref.run.t * 1e9, ref.stamps, atol=1.0), "offline t_k must be k * control_period"
-    run = loop.run(sc, DURATION)
-    dev = ref.deviations(run)
-    print(f"{sc.name}: max |dtheta| = {dev['q']:.3e} rad, all channels {dev}")
-    assert max(dev.values()) <= TOL, dev
-    # The run moved: a comparison of two resting robots would prove nothing.
-    assert np.max(np.abs(ref.run.q[-1] - ref.run.q[0])) > 1e-4
-    assert run.plant_stats["rejected_commands"] == 0
-    assert run.plant_stats["commands"] == len(ref.stamps) - 1
-    assert run.controller_stats["rejected"] == 0
+def test_composed_run_reproduces_offline(ros_env, tmp_path, sc: Scenario) -> None:
+    """Composed lockstep run (loop_container with the recorder) == offline run, recorded, completed."""
+    res = run_scenario(sc, tmp_path, duration=DURATION)
+    assert res.status == "completed", res.message
+    assert res.domain_id == int(ros_env["ROS_DOMAIN_ID"])  # the runner honours ROS_DOMAIN_ID
+    assert_equals_offline(res, sc)
+    assert res.nodes["plant_node"]["commands"] == res.n_samples == 301
+    assert not res.delivery()
 
 
-def test_two_lockstep_runs_identical(loop) -> None:
-    """Two lockstep runs of one scenario give bit-identical decoded samples and commands."""
+def test_separate_run_reproduces_offline(ros_env, tmp_path) -> None:
+    """One process per node, as ros2 run starts them, recorded by the separate recorder: == offline."""
     sc = scenario("rectangle", "harmonic", "pid_afc")
-    a = loop.run(sc, DURATION, tag="_a")
-    b = loop.run(sc, DURATION, tag="_b")
-    assert sorted(a.joint_states) == sorted(b.joint_states)
-    assert len(a.joint_states) == round(DURATION / 0.001) + 1
-    for s, (names, q, qd, eff) in a.joint_states.items():
-        nb, qb, qdb, effb = b.joint_states[s]
-        assert names == nb
-        assert np.array_equal(q, qb) and np.array_equal(qd, qdb) and np.array_equal(eff, effb), s
-    common = set(a.joint_commands) & set(b.joint_commands)
-    assert len(common) >= len(a.joint_states) - 1
-    for s in common:
-        assert np.array_equal(a.joint_commands[s][3], b.joint_commands[s][3]), s
-    for s, pose in a.platform_pose.items():
-        assert np.array_equal(pose, b.platform_pose[s]), s
+    res = run_scenario(sc, tmp_path, duration=DURATION, layout="separate")
+    assert res.status == "completed", res.message
+    assert set(res.exit_codes) == {"plant_node", "controller_node", "trajectory_node", "recorder"}
+    assert all(c == 0 for c in res.exit_codes.values()), res.exit_codes
+    assert_equals_offline(res, sc)
+
+
+def test_two_runs_are_identical(ros_env, tmp_path) -> None:
+    sc = scenario("triangle", "harmonic", "pid_afc")
+    a = load_run(run_scenario(sc, tmp_path / "a", duration=DURATION).mcap)
+    b = load_run(run_scenario(sc, tmp_path / "b", duration=DURATION).mcap)
+    for key, values in a.arrays().items():
+        assert np.array_equal(values, getattr(b, key)), key
+
+
+class ManualRun:
+    """The README's manual example: controller, trajectory and plant started by hand (the plant waits
+    for the probe too, so that the probe sees every sample)."""
+
+    def __init__(self, nodes, probe, layers: tuple[str, ...], duration: float, **plant: object) -> None:
+        self.files = paper_files(*layers)
+        self.js = probe.record(JointState, "joint_states", joint_state_values)
+        self.cmd = probe.record(JointState, "joint_commands", joint_state_values)
+        self.controller = nodes.start("controller_node", self.files)
+        self.trajectory = nodes.start("trajectory_node", self.files)
+        self.plant = nodes.start("plant_node", self.files,
+                                 {"duration": duration, "min_subscribers": 3, **plant})
+        self.nodes = nodes
+        self.probe = probe
+
+    def first_sample(self) -> None:
+        self.probe.wait_for(lambda: bool(self.js.rows), 60.0, "the first joint_states sample")
+
+    def finish(self, timeout: float = 120.0) -> int:
+        code = self.plant.wait(timeout)
+        for proc in (self.controller, self.trajectory):
+            proc.send_signal(signal.SIGINT)
+            assert proc.wait(10.0) == 0, proc.log_tail()
+        return code
+
+    def assert_equals_offline(self, sc: Scenario, n: int) -> None:
+        with self.probe.lock:
+            js, cmd = self.js.by_stamp(), self.cmd.by_stamp()
+        stamps = [k * 1_000_000 for k in range(n)]
+        assert sorted(js) == stamps, "joint_states must carry exactly the stamps k T, each once or resent"
+        ref = offline_for(sc, n)
+        q = np.array([js[s][1] for s in stamps])
+        tau = np.array([cmd[s][3] for s in stamps])
+        assert np.array_equal(q, ref.q) and np.array_equal(tau, ref.tau_cmd), (
+            np.max(np.abs(q - ref.q)), np.max(np.abs(tau - ref.tau_cmd)))
+        assert np.max(np.abs(q[-1] - q[0])) > 1e-4
+
+
+def test_manual_example_beside_cpu_hogs_with_a_paused_controller(nodes, probe) -> None:
+    """Two CPU hogs run beside the three nodes, and the controller is stopped (SIGSTOP) for 0.5 s
+    mid-run: lockstep only waits (the plant resends the unanswered sample), so the run equals the
+    offline run bit for bit and has no safe stop."""
+    sc = scenario("triangle", "constant", "pid_afc")
+    duration = 1.0
+    with CpuHogs(2):
+        run = ManualRun(nodes, probe, ("path_triangle", "dist_constant", "ctrl_pid_afc"), duration)
+        probe.wait_for(lambda: len(run.js.rows) > 200, 120.0, "0.2 s of sim time")
+        run.controller.send_signal(signal.SIGSTOP)
+        time.sleep(0.5)
+        run.controller.send_signal(signal.SIGCONT)
+        assert run.finish() == 0, run.plant.log_tail()
+    stats = nodes.stats("plant_node")
+    assert stats["state"] == "DONE" and stats["safe_stops"] == 0
+    assert stats["resends"] >= 1  # the pause was felt: the plant resent its sample while it waited
+    run.assert_equals_offline(sc, round(duration / 0.001) + 1)
+
+
+def test_a_flood_from_a_second_commander_pauses_lockstep_and_is_recovered(nodes, probe) -> None:
+    """A second publisher floods joint_commands with wrong stamps (filling the plant's queue, pushing real
+    commands out): while it is there the plant refuses every command, so lockstep pauses; once it is gone
+    the plant resends the unanswered sample and the controller answers the resend. The run neither
+    deadlocks nor changes, and the refused input and the foreign publisher are on record."""
+    sc = scenario("rectangle", "none", "pid")
+    duration = 0.5
+    run = ManualRun(nodes, probe, ("path_rectangle", "dist_none", "ctrl_pid"), duration, resend_period=0.01)
+    run.first_sample()  # a commander already there would make the plant refuse to start
+    pub = probe.node.create_publisher(JointState, "joint_commands", data_qos())
+    flood = joint_state(10**15, ["joint1", "joint2", "joint3"], effort=np.ones(3))
+    sent = 0
+    while run.plant.poll() is None and sent < 30000:
+        for _ in range(500):
+            pub.publish(flood)
+        sent += 500
+    probe.node.destroy_publisher(pub)
+    assert run.finish() == 0, run.plant.log_tail()
+    stats = nodes.stats("plant_node")
+    assert stats["state"] == "DONE"
+    refused = stats["ledger"]["refused"]
+    assert sum(refused.values()) > 0, stats["ledger"]
+    assert set(refused) <= {"/joint_commands: implausible", "/joint_commands: foreign publisher"}, refused
+    assert "/joint_commands" in stats["ledger"]["foreign_publishers"]
+    run.assert_equals_offline(sc, round(duration / 0.001) + 1)
+
+
+def test_dead_controller_fails_the_run_loudly(nodes, probe) -> None:
+    """SIGKILL of the controller: no deadlock and no silent safe stop; after peer_timeout the plant ends
+    the run with exit status 4 and a message that names the unanswered sample."""
+    run = ManualRun(nodes, probe, ("path_triangle", "dist_none", "ctrl_pid"), 0.0, peer_timeout=1.0)
+    probe.wait_for(lambda: len(run.js.rows) > 50, 60.0, "a running loop")
+    run.controller.send_signal(signal.SIGKILL)
+    assert run.plant.wait(30.0) == EXIT_FAILED, run.plant.log_tail()
+    stats = nodes.stats("plant_node")
+    assert stats["state"] == "FAILED" and stats["safe_stops"] == 0
+    assert "no command answered sample" in stats["message"] and "for 1.0 s" in stats["message"], stats["message"]
+
+
+def test_plant_refuses_to_start_beside_another_run(nodes, probe, tmp_path: Path) -> None:
+    """A second plant on a domain where a loop already runs fails its start (exit 4), naming the topic."""
+    files = paper_files("path_triangle", "dist_none", "ctrl_pid")
+    run = ManualRun(nodes, probe, ("path_triangle", "dist_none", "ctrl_pid"), 0.0)
+    run.first_sample()
+    second = nodes.start("plant_node", files, {"min_subscribers": 1}, tag="_second")
+    assert second.wait(60.0) == EXIT_FAILED, second.log_tail()
+    stats = nodes.stats("plant_node_second")
+    assert stats["state"] == "FAILED" and "another publisher" in stats["message"], stats["message"]
+    assert "/joint_states" in stats["message"] and stats["samples"] == 0

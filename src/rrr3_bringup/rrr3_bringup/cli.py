@@ -64,51 +64,71 @@ def _offline(args: argparse.Namespace) -> int:
 
 
 def _progress(i: int, n: int, text: str) -> None:
+    """A progress bar on a terminal; one plain line per step when stderr is a file or a pipe."""
+    if not sys.stderr.isatty():
+        print(f"[{i}/{n}] {text}", file=sys.stderr, flush=True)
+        return
     width = 30
     filled = round(width * i / n) if n else width
-    print(f"\r[{'#' * filled}{'.' * (width - filled)}] {i}/{n} {text:<48}", end="" if i < n else "\n",
+    print(f"\r[{'#' * filled}{'.' * (width - filled)}] {i}/{n} {text:<60}", end="" if i < n else "\n",
           file=sys.stderr, flush=True)
 
 
+ROS_TABLE = ["| scenario | status | samples | max abs diff q (rad) | max abs diff tau (Nm) | messages not as published "
+             "| wall (s) | domain |", "|---|---|---|---|---|---|---|---|"]
+
+
 def _ros(args: argparse.Namespace) -> int:
-    """The main job: the matrix (or given scenarios) through the ROS nodes, recorded, then the report."""
+    """The main job: the matrix (or given scenarios) through the ROS nodes, recorded, then the report.
+
+    Exit status 0 when every run is 'completed' (or 'singular': the scenario's physics), else 1."""
     from rrr3_bringup.analysis import compare, load_run
-    from rrr3_bringup.experiment import ExperimentError, run_scenario
+    from rrr3_bringup.experiment import RunResult, run_scenarios
 
     scenarios = [parse_scenario_name(n) for n in args.scenario] if args.scenario else paper_matrix(False)
     if args.gravity and not args.scenario:
         scenarios += paper_matrix(True)
     out = Path(args.out)
-    runs: list[RunData] = []
-    lines = ["| scenario | status | samples | max abs diff q (rad) | max abs diff tau (Nm) | lost messages "
-             "| wall (s) |",
-             "|---|---|---|---|---|---|---|"]
+    fixed_domain = args.domain is not None or bool(os.environ.get("ROS_DOMAIN_ID", "").strip())
+    jobs = args.jobs if args.jobs is not None else (1 if fixed_domain else min(2, os.cpu_count() or 1))
+    done: list[RunResult] = []
+
+    def started(name: str, domain: int) -> None:
+        print(f"rrr3: {name}: ROS_DOMAIN_ID={domain} ({args.mode}, {args.layout})", file=sys.stderr, flush=True)
+
+    def finished(res: RunResult) -> None:
+        done.append(res)
+        _progress(len(done), len(scenarios), f"{res.name}: {res.status} ({res.wall_s:.1f} s)")
+
     t0 = time.perf_counter()
-    for i, sc in enumerate(scenarios):
-        _progress(i, len(scenarios), sc.name)
-        try:
-            res = run_scenario(sc, out / "runs", mode=args.mode, duration=args.duration)
-        except ExperimentError as exc:
-            print(f"\nrrr3: run failed: {exc}", file=sys.stderr)
-            return 1
-        setup = load_scenario(sc)
-        run = load_run(res.mcap, sc.name).head(setup.n_samples)  # the path's samples, as offline
-        if res.status == "singular":
-            run = replace(run, status="singular", message=res.message)
-        runs.append(run)
-        d = compare(run, run_offline(setup, n_samples=len(run)))
-        lost = res.lost()
-        lost_text = ", ".join(f"{t} {n}" for t, n in lost.items()) or "0"
-        lines.append(f"| {sc.name} | {res.status} | {len(run)} | {d['max_abs_diff_q']:.3g} | "
-                     f"{d['max_abs_diff_tau_cmd']:.3g} | {lost_text} | {res.wall_s:.1f} |")
-    _progress(len(scenarios), len(scenarios), "done")
+    results = run_scenarios(scenarios, out / "runs", jobs=jobs, on_done=finished, on_start=started, mode=args.mode,
+                            duration=args.duration, domain_id=args.domain, layout=args.layout)
     elapsed = time.perf_counter() - t0
-    text = _reports(runs, out, f"rrr3 through ROS ({args.mode})")
+    runs: list[RunData] = []
+    lines = list(ROS_TABLE)
+    for sc, res in zip(scenarios, results, strict=True):
+        delivery = ", ".join(f"{t} " + " ".join(f"{k} {v}" for k, v in d.items() if v)
+                             for t, d in res.delivery().items()) or "0"
+        if res.status == "failed":
+            print(f"rrr3: {sc.name} failed: {res.message}", file=sys.stderr)
+            lines.append(f"| {sc.name} | failed | | | | {delivery} | {res.wall_s:.1f} | {res.domain_id} |")
+            continue
+        run = replace(load_run(res.mcap, sc.name), status=res.status, message=res.message)
+        runs.append(run)
+        d = compare(run, run_offline(load_scenario(sc), n_samples=len(run)))
+        lines.append(f"| {sc.name} | {res.status} | {len(run)} | {d['max_abs_diff_q']:.3g} | "
+                     f"{d['max_abs_diff_tau_cmd']:.3g} | {delivery} | {res.wall_s:.1f} | {res.domain_id} |")
+        if res.status == "degraded":
+            print(f"rrr3: {sc.name} degraded: {res.message}", file=sys.stderr)
+    out.mkdir(parents=True, exist_ok=True)
+    text = _reports(runs, out, f"rrr3 through ROS ({args.mode})") if runs else ""
     (out / "ros_vs_offline.md").write_text("# ROS run vs offline runner, same scenario\n\n" + "\n".join(lines) + "\n")
     print(text)
     print("\n".join(lines))
-    print(f"{len(runs)} runs through ROS in {elapsed:.0f} s; report in {out}/metrics.md", file=sys.stderr)
-    return 0
+    bad = [r for r in results if r.status not in ("completed", "singular")]
+    print(f"{len(results)} runs through ROS in {elapsed:.0f} s ({jobs} at a time, {args.layout}); "
+          f"{len(bad)} not completed; report in {out}/metrics.md", file=sys.stderr)
+    return 1 if bad else 0
 
 
 def _analyse(args: argparse.Namespace) -> int:
@@ -160,7 +180,14 @@ def main(argv: Sequence[str] | None = None) -> int:
     ros.add_argument("scenario", nargs="*", help="names like triangle-constant-pid_afc[-gravity]; default: all")
     ros.add_argument("--gravity", action="store_true", help="also run the second set with gravity along -y")
     ros.add_argument("--mode", choices=("lockstep", "realtime"), default="lockstep")
+    ros.add_argument("--layout", choices=("composed", "separate"), default="composed",
+                     help="composed: the loop's nodes and the recorder in one process (default); separate: one "
+                     "process per node, as ros2 run starts them")
     ros.add_argument("--duration", type=float, default=0.0, help="stop each run at this sim time (0: path end)")
+    ros.add_argument("--domain", type=int, default=None,
+                     help="ROS domain of every run (default: $ROS_DOMAIN_ID, else a fresh domain per run)")
+    ros.add_argument("--jobs", type=int, default=None,
+                     help="runs at a time, each on its own domain (default: 2, or 1 with a fixed domain)")
     ros.add_argument("--out", default="results/paper", help="results folder (default results/paper)")
     ros.set_defaults(func=_ros)
     ana = sub.add_parser("analyse", help="metrics, figures and loop diagnostics from MCAP recordings")

@@ -58,7 +58,7 @@ _domains_in_use: set[int] = set()
 _domains_lock = threading.Lock()
 
 
-class ExperimentError(RuntimeError):
+class ExperimentError(ValueError):
     """A scenario or option the runner refuses before anything starts."""
 
 
