@@ -295,7 +295,10 @@ def section_matches(section: str, fqn: str) -> bool:
 
 
 def _same(a: RclValue, b: RclValue) -> bool:
-    return rcl_type(a) == rcl_type(b) and a == b
+    """The same value of the same rcl type (NaN is NaN)."""
+    xs, ys = (a, b) if isinstance(a, list) and isinstance(b, list) else ([a], [b])
+    return rcl_type(a) == rcl_type(b) and len(xs) == len(ys) and all(
+        x == y or (x != x and y != y) for x, y in zip(xs, ys, strict=True))
 
 
 def _why(got: Assignment, want: Assignment) -> str:
@@ -305,193 +308,6 @@ def _why(got: Assignment, want: Assignment) -> str:
     if want.value == []:
         return "an empty list does not replace an earlier value"
     return f"a layer cannot change the type ({rcl_type(got.value)} there, {rcl_type(want.value)} here)"
-
-
-def resolve(self, kind: Any, value: Any, implicit: Any) -> Any:
-        return _UNTAGGED if kind is yaml.ScalarNode else super().resolve(kind, value, implicit)
-
-
-_UNTAGGED = "rrr3:untagged"
-_STR_TAG = "tag:yaml.org,2002:str"
-
-
-def _compose(text: str) -> yaml.Node | None:
-    return yaml.compose(text, Loader=_Loader)
-
-
-def _one_line(exc: Exception) -> str:
-    return " ".join(str(exc).split())
-
-
-def _value(node: yaml.Node, label: str, seen: set[int]) -> RclValue:
-    """A parameter's value from its YAML node: a scalar or a list of scalars of one type."""
-    if id(node) in seen:
-        raise ParamError(f"{label} reuses an anchor (*alias): rcl does not support aliases")
-    seen.add(id(node))
-    if isinstance(node, yaml.ScalarNode):
-        quoted = node.style in ("'", '"') or node.tag == _STR_TAG
-        if node.value == "" and not quoted:
-            raise ParamError(f"{label} has no value")
-        return scalar(node.value, quoted)
-    if isinstance(node, yaml.SequenceNode):
-        if not all(isinstance(item, yaml.ScalarNode) for item in node.value):
-            raise ParamError(f"{label} holds a list or mapping inside a list: rcl takes lists of plain values only")
-        values = [_value(item, f"{label}[{i}]", seen) for i, item in enumerate(node.value)]
-        kinds = {rcl_type(v) for v in values}
-        if len(kinds) > 1:
-            hint = " (write 30.0, not 30, in a list of doubles)" if kinds == {"integer", "double"} else ""
-            raise ParamError(f"{label} mixes {' and '.join(sorted(f'{k}s' for k in kinds if k))} in one list "
-                             f"{values!r}: rcl refuses such a list{hint}")
-        return values  # type: ignore[return-value]
-    raise ParamError(f"{label} must be a value or a list of values")
-
-
-def _params(node: yaml.Node, section: str, prefix: str, origin: str, seen: set[int]) -> list[Assignment]:
-    if not isinstance(node, yaml.MappingNode):
-        raise ParamError(f"{origin}: '{section}.{PARAMS_KEY}' must be a mapping of parameter names")
-    out: list[Assignment] = []
-    for key, value in node.value:
-        if not isinstance(key, yaml.ScalarNode) or key.value == "":
-            raise ParamError(f"{origin}: '{section}.{PARAMS_KEY}' has a key that is not a name")
-        name = prefix + key.value
-        if isinstance(value, yaml.MappingNode):
-            out += _params(value, section, f"{name}.", origin, seen)
-        else:
-            out.append(Assignment(section, name, _value(value, f"{origin}: parameter '{section}.{name}'", seen),
-                                  origin))
-    return out
-
-
-def _sections(node: yaml.Node, names: list[str], origin: str, seen: set[int]) -> list[Assignment]:
-    """Node-name keys nest (`/**: plant_node: ros__parameters:` is section '/**/plant_node') down to
-    exactly one key 'ros__parameters'."""
-    if not names and not isinstance(node, yaml.MappingNode):
-        raise ParamError(f"{origin} must map node names to '{PARAMS_KEY}'")
-    if not names and not node.value:
-        return []  # {}: no node at all
-    where = f"node '{'/'.join(names)}'" if names else "the file"
-    if not isinstance(node, yaml.MappingNode) or not node.value:
-        raise ParamError(f"{origin}: {where} must contain exactly one key '{PARAMS_KEY}' (or nested node names)")
-    keys = [k.value if isinstance(k, yaml.ScalarNode) else None for k, _ in node.value]
-    if PARAMS_KEY in keys:
-        if len(keys) != 1 or not names:
-            raise ParamError(f"{origin}: {where} must contain exactly one key '{PARAMS_KEY}', after a node name")
-        return _params(node.value[0][1], "/".join(names), "", origin, seen)
-    out: list[Assignment] = []
-    for key, (_, value) in zip(keys, node.value, strict=True):
-        if not key:
-            raise ParamError(f"{origin}: node names must be plain text, got {key!r}")
-        out += _sections(value, [*names, key], origin, seen)
-    return out
-
-
-def file_assignments(path: str | Path) -> list[Assignment]:
-    """Every assignment in one ROS parameter file, in file order; ParamError naming the file otherwise."""
-    p = Path(path)
-    origin = f"parameter file '{p}'"
-    if not p.is_file():
-        raise ParamError(f"{origin} does not exist")
-    try:
-        text = p.read_text()
-    except UnicodeDecodeError:
-        raise ParamError(f"{origin} is not a text file") from None
-    except OSError as exc:
-        raise ParamError(f"{origin} cannot be read: {exc.strerror}") from None
-    try:
-        root = _compose(text)
-    except yaml.YAMLError as exc:
-        raise ParamError(f"{origin} is not valid YAML: {_one_line(exc)}") from None
-    return [] if root is None else _sections(root, [], origin, set())
-
-
-def parse_value(text: str, label: str) -> RclValue:
-    """The value of a ``-p name:=value`` rule (or a string set at run time) as rcl parses it."""
-    try:
-        node = _compose(text)
-    except yaml.YAMLError as exc:
-        raise ParamError(f"{label}: {text!r} is not a valid YAML value ({_one_line(exc)})") from None
-    if node is None or isinstance(node, yaml.MappingNode):
-        raise ParamError(f"{label}: {text!r} is not a value or a list of values")
-    return _value(node, label, set())
-
-
-def rule_assignment(rule: str) -> Assignment:
-    """``name:=value`` (section /**) or ``node:name:=value`` from ``-p``."""
-    m = _RULE.fullmatch(rule)
-    if not m:
-        raise ParamError(f"'-p {rule}' is not a parameter rule name:=value")
-    node, name, text = m.groups()
-    section = node or ALL_NODES
-    return Assignment(section, name, parse_value(text, f"parameter '{name}' in -p {rule}"), f"-p {rule}")
-
-
-@dataclass(frozen=True)
-class RosArgs:
-    """What a command line's ``--ros-args`` sections say about parameters and the node's name."""
-
-    assignments: tuple[Assignment, ...]
-    remaps: tuple[str, ...]
-
-    def fully_qualified_name(self, node_name: str) -> str:
-        """The node's name after the first matching ``__node`` (``__name``) and ``__ns`` remaps."""
-        name = self._remapped(node_name, ("__node", "__name")) or node_name
-        ns = (self._remapped(node_name, ("__ns",)) or "").strip("/")
-        return f"/{ns}/{name}" if ns else f"/{name}"
-
-    def _remapped(self, node_name: str, keys: tuple[str, ...]) -> str | None:
-        for rule in self.remaps:
-            m = _REMAP.fullmatch(rule)
-            if m and m.group(2) in keys and m.group(1) in (None, node_name):
-                return m.group(3)
-        return None
-
-
-def parse_ros_args(argv: Sequence[str]) -> RosArgs:
-    """The parameter layers (``--params-file``, ``-p``/``--param``, in order) and remaps of a command line."""
-    assignments: list[Assignment] = []
-    remaps: list[str] = []
-    inside = False
-    i = 0
-    while i < len(argv):
-        arg = argv[i]
-        i += 1
-        if arg == "--ros-args":
-            inside = True
-        elif not inside:
-            continue
-        elif arg == "--":
-            inside = False
-        elif arg in _VALUE_FLAGS:
-            if i >= len(argv):
-                raise ParamError(f"'{arg}' ends the command line without its value")
-            value = argv[i]
-            i += 1
-            if arg == "--params-file":
-                assignments += file_assignments(value)
-            elif arg in ("-p", "--param"):
-                assignments.append(rule_assignment(value))
-            elif arg in ("-r", "--remap"):
-                remaps.append(value)
-    return RosArgs(tuple(assignments), tuple(remaps))
-
-
-def section_matches(section: str, fqn: str) -> bool:
-    """rclpy's test: the section name, with a leading '/', as a regex ('/*' one name, '/**' any) on the FQN."""
-    name = section if section.startswith("/") else f"/{section}"
-    return re.fullmatch(name.replace("/*", r"(/\w+)"), fqn) is not None
-
-
-def _same(a: RclValue, b: RclValue) -> bool:
-    return rcl_type(a) == rcl_type(b) and a == b
-
-
-def _why(got: Assignment, want: Assignment) -> str:
-    if got.section != want.section:
-        return (f"rcl applies sections in the order their names first appear, and '{got.section}' comes after "
-                f"'{want.section}'")
-    if want.value == []:
-        return "an empty list does not replace an earlier value"
-    return f"a later layer may not change its type ({rcl_type(got.value)} before, {rcl_type(want.value)} after)"
 
 
 def resolve(assignments: Iterable[Assignment], fqn: str, only: set[str] | None = None) -> dict[str, Assignment]:
@@ -518,7 +334,7 @@ def resolve(assignments: Iterable[Assignment], fqn: str, only: set[str] | None =
     node = fqn.rsplit("/", 1)[-1]
     for name, want in last.items():
         have = got[name]
-        if (have is None and want.value == []) or (have is not None and _same(have.value, want.value)):
+        if have is want or (have is None and want.value == []) or (have is not None and _same(have.value, want.value)):
             continue
         if have is None:  # a later section's empty list takes the value away
             raise ParamError(f"parameter '{node}.{name}': {want.origin} sets {want.value!r}, but an empty list "
