@@ -2,8 +2,9 @@
 
 ``ros2 run rrr3_bag playback_node --ros-args -p input:=run.mcap [-p rate:=2.0]``
 
-Parameters: ``input`` (recording); ``rate`` (> 0: 2.0 plays twice as fast); ``topics`` (names to
-play; empty = all); ``publish_clock`` (publish ``/clock`` with the recorded log time of each
+Parameters (:data:`PLAYER_PARAMS`, with ranges; an unknown one or a bad value exits 2 naming it):
+``input`` (recording); ``rate`` (2.0 plays twice as fast); ``topics`` (names to play; empty = all);
+``publish_clock`` (publish ``/clock`` with the recorded log time of each
 message, for nodes with use_sim_time; refused if the recording has its own ``/clock`` among the
 played topics); ``wait_for_subscribers`` (start once every played topic has that many
 subscribers, so that nothing is published into the void; 0 = start at once);
@@ -21,25 +22,37 @@ from __future__ import annotations
 import sys
 import time
 from collections.abc import Iterator
+from dataclasses import dataclass
 from pathlib import Path
 from typing import Any
 
-from rcl_interfaces.msg import ParameterDescriptor
 from rclpy.clock import Clock, ClockType
 from rclpy.duration import Duration
-from rclpy.parameter import Parameter
 from rclpy.publisher import Publisher
 from rclpy.qos import DurabilityPolicy, QoSProfile, ReliabilityPolicy
 from rosgraph_msgs.msg import Clock as ClockMsg
 from rrr3_ros.node_main import EXIT_CALLBACK_ERROR, RunnableNode, run_node
+from rrr3_ros.param_spec import ParamSpec
+from rrr3_ros.params import declare_params
 from rrr3_ros.qos import clock_qos, data_qos
 
 from rrr3_bag.mcap_bag import OfferedQos, RawMessage, open_recording
-from rrr3_bag.recorder_node import message_class
+from rrr3_bag.recorder_node import StringList, message_class
 
 TICK_S = 0.001
 QUEUE_DEPTH = 1000
 ACK_TIMEOUT_S = 5.0
+
+PLAYER_PARAMS = (
+    ParamSpec("input", "", "recording to play (*.mcap)"),
+    ParamSpec("rate", 1.0, "playback speed factor", min=0.001, max=1000.0),
+    StringList("topics", [], "topics to play; empty: all"),
+    ParamSpec("publish_clock", False, "publish /clock with the recorded log times"),
+    ParamSpec("wait_for_subscribers", 0, "start once every played topic has this many subscribers",
+              min=0, max=1000),
+    ParamSpec("start_timeout_s", 30.0, "give up waiting for subscribers after this long [s]", min=0.1, max=3600.0),
+    ParamSpec("queue_depth", QUEUE_DEPTH, "publisher queue depth", min=1, max=1_000_000),
+)
 
 
 def publisher_qos(offers: list[OfferedQos], depth: int) -> QoSProfile:
@@ -55,23 +68,30 @@ def publisher_qos(offers: list[OfferedQos], depth: int) -> QoSProfile:
     return qos
 
 
+@dataclass(frozen=True)
+class PlayerConfig:
+    """The validated parameters, typed (field names are the parameter names)."""
+
+    input: str
+    rate: float
+    topics: list[str]
+    publish_clock: bool
+    wait_for_subscribers: int
+    start_timeout_s: float
+    queue_depth: int
+
+
 class PlayerNode(RunnableNode):
-    def __init__(self) -> None:
-        super().__init__("player")
-        path = self._param("input", "", "recording to play (*.mcap)")
-        self._rate = self._param("rate", 1.0, "playback speed factor (> 0)")
-        topics = self._param("topics", Parameter.Type.STRING_ARRAY, "topics; empty: all") or []
-        self._publish_clock = self._param("publish_clock", False, "publish /clock")
-        self._wait_for = self._param("wait_for_subscribers", 0, "subscribers per topic")
-        self._start_timeout_s = self._param("start_timeout_s", 30.0, "max wait [s]")
-        depth = self._param("queue_depth", QUEUE_DEPTH, "publisher queue depth")
+    """The player; ``kwargs`` are rclpy's Node options (e.g. ``parameter_overrides``) for use in-process."""
+
+    def __init__(self, node_name: str = "player", **kwargs: Any) -> None:
+        super().__init__(node_name, **kwargs)
+        c = PlayerConfig(**declare_params(self, PLAYER_PARAMS))
+        path, topics, depth = c.input, c.topics, c.queue_depth
+        self._rate, self._publish_clock = c.rate, c.publish_clock
+        self._wait_for, self._start_timeout_s = c.wait_for_subscribers, c.start_timeout_s
         if not path:
             raise ValueError("parameter 'input' is required (path of the .mcap to play)")
-        if not self._rate > 0.0:
-            raise ValueError(f"parameter 'rate' must be > 0, got {self._rate}")
-        if self._wait_for < 0 or depth < 1:
-            raise ValueError("parameters 'wait_for_subscribers' >= 0 and 'queue_depth' >= 1 "
-                             f"required, got {self._wait_for} and {depth}")
         self._bag = open_recording(Path(path).expanduser())
         recorded = self._bag.topics()
         selected = [self.resolve_topic_name(t) for t in topics] or sorted(recorded)
@@ -100,10 +120,6 @@ class PlayerNode(RunnableNode):
             f"playing {total} messages on {len(selected)} topics from {path} at rate {self._rate}")
         self._timer = self.create_timer(
             TICK_S, self._tick, clock=Clock(clock_type=ClockType.STEADY_TIME))
-
-    def _param(self, name: str, default: Any, description: str) -> Any:
-        descriptor = ParameterDescriptor(description=description, read_only=True)
-        return self.declare_parameter(name, default, descriptor).value
 
     def _ready(self) -> bool:
         pubs = list(self._pubs.values()) + ([self._clock_pub] if self._clock_pub else [])

@@ -288,10 +288,11 @@ class RecorderNode(RunnableNode):
         listing = ", ".join(f"{t} {n}" for t, n in counts.items()) or "no topics"
         self.get_logger().info(
             f"recorded {sum(counts.values())} messages to {self.path} ({drained} taken at shutdown): {listing}")
-        lost = {t: (c.missed, c.too_large) for t, c in self._session.tallies.items() if c.missed or c.too_large}
+        lost = [(t, c) for t, c in self._session.tallies.items() if c.missed or c.before_first or c.too_large]
         if lost:
             self.get_logger().warning("not recorded: " + ", ".join(
-                f"{t} {m} missed, {x} too large" for t, (m, x) in lost.items()))
+                f"{t} {c.missed} missed, {c.before_first} before the first, {c.too_large} too large"
+                for t, c in lost))
         self._reader.destroy_node()
 
 

@@ -9,10 +9,15 @@ publisher's sequence number); the session decides what is written and counts the
 * ``missed``: gaps in the publisher's sequence numbers, i.e. messages DDS never delivered (the
   recorder was stopped or too slow for the publishers' keep-last history). Counted only where the
   topic has one publisher: with several, rmw gives no publisher id to tell their numbers apart,
-  and the topic is listed as untracked instead.
+  and the topic is listed as untracked instead;
+* ``before_first``: the sequence number of the first message taken, minus one: what the publisher
+  sent before it. Loss if the publisher waited for the recorder (as the experiment runner's nodes
+  do); a recorder started late simply joined then.
 
 At close the counts go into the file's rosbag2 ``custom_data`` (keys :data:`MISSED_KEY`,
-:data:`TOO_LARGE_KEY`, :data:`UNTRACKED_KEY`), so a recording says what it lacks.
+:data:`BEFORE_FIRST_KEY`, :data:`TOO_LARGE_KEY`, :data:`UNTRACKED_KEY`), so a recording says what
+it lacks. Messages dropped after the last one taken (a recorder stopped for good) leave no gap:
+only the publishers' own counts show them.
 """
 
 from __future__ import annotations
@@ -23,6 +28,7 @@ from dataclasses import dataclass, field
 from rrr3_bag.mcap_bag import OfferedQos, Rosbag2McapWriter
 
 MISSED_KEY = "rrr3_bag.missed"
+BEFORE_FIRST_KEY = "rrr3_bag.before_first"
 TOO_LARGE_KEY = "rrr3_bag.too_large"
 UNTRACKED_KEY = "rrr3_bag.untracked"
 PUBLISH_TIMES = ("source", "receive")
@@ -36,16 +42,19 @@ class TopicTally:
     recorded: int = 0
     too_large: int = 0
     missed: int = 0
+    before_first: int = 0
     next_seq: int | None = None
 
     def saw(self, seq: int | None) -> None:
         """Account for publication sequence number ``seq`` (gaps before it were never delivered)."""
         if not self.tracks_sequence or seq is None:
             return
-        if self.next_seq is not None:
-            if seq < self.next_seq:  # a second or restarted publisher: gaps no longer mean loss
-                self.tracks_sequence = False
-                return
+        if self.next_seq is None:
+            self.before_first = seq - 1
+        elif seq < self.next_seq:  # a second or restarted publisher: gaps no longer mean loss
+            self.tracks_sequence = False
+            return
+        else:
             self.missed += seq - self.next_seq
         self.next_seq = seq + 1
 
@@ -85,6 +94,7 @@ class RecordingSession:
         """The ``custom_data`` entries of the loss accounting (JSON objects topic -> count)."""
         return {
             MISSED_KEY: json.dumps({t: c.missed for t, c in self.tallies.items() if c.tracks_sequence}),
+            BEFORE_FIRST_KEY: json.dumps({t: c.before_first for t, c in self.tallies.items() if c.tracks_sequence}),
             TOO_LARGE_KEY: json.dumps({t: c.too_large for t, c in self.tallies.items() if c.too_large}),
             UNTRACKED_KEY: ",".join(t for t, c in self.tallies.items() if not c.tracks_sequence),
         }
@@ -96,14 +106,19 @@ class RecordingSession:
         return self.writer.close()
 
 
+LOSS_KINDS = {"missed": MISSED_KEY, "before_first": BEFORE_FIRST_KEY, "too_large": TOO_LARGE_KEY}
+
+
 def read_loss(custom_data: dict[str, str]) -> dict[str, dict[str, int]]:
-    """{topic: {'missed': n, 'too_large': m}} from a recording's custom_data (empty if not recorded by rrr3_bag)."""
+    """{topic: {'missed': n, 'before_first': b, 'too_large': m}} from a recording's custom_data
+    (empty if rrr3_bag did not record it; malformed entries are skipped)."""
     out: dict[str, dict[str, int]] = {}
-    for key, what in ((MISSED_KEY, "missed"), (TOO_LARGE_KEY, "too_large")):
+    for what, key in LOSS_KINDS.items():
         try:
             counts = json.loads(custom_data.get(key, "{}"))
-        except ValueError:
+            items = [(str(t), int(n)) for t, n in counts.items()]
+        except (ValueError, TypeError, AttributeError):
             continue
-        for topic, n in counts.items() if isinstance(counts, dict) else ():
-            out.setdefault(str(topic), {"missed": 0, "too_large": 0})[what] = int(n)
+        for topic, n in items:
+            out.setdefault(topic, dict.fromkeys(LOSS_KINDS, 0))[what] = n
     return out

@@ -368,3 +368,36 @@ def test_infinite_durations_are_rmw_infinite():
     d = OfferedQos().to_yaml_dict()
     assert d["deadline"] == {"sec": 9223372036, "nsec": 854775807}
     assert INFINITE_NS == 9223372036 * 10**9 + 854775807
+
+
+def _read_everything(path: Path) -> None:
+    with open_recording(path) as rec:
+        topics = list(rec.topics())
+        rec.counts()
+        rec.custom_data()
+        for topic in topics:
+            list(rec.messages(topic))
+            rec.offered_qos(topic)
+        list(rec.decoded(topics))
+        list(rec.raw_messages())
+
+
+def test_a_flipped_byte_anywhere_is_a_one_line_recording_error_naming_the_file_or_harmless(tmp_path):
+    """Fuzz: one byte flipped at a time. Reading may only succeed or raise RecordingError (one line, the
+    file named); a byte of the summary section (schemas, channels, indexes) is always detected (CRC)."""
+    good = write_sample(tmp_path / "good.mcap", n=12, chunk_size=600)
+    data = good.read_bytes()
+    summary_start = int.from_bytes(data[-37 + 9:-37 + 17], "little")  # the footer's first field
+    positions = [*range(0, summary_start, 97), *range(summary_start, len(data), 23)]
+    caught = 0
+    for pos in positions:
+        bad = tmp_path / "bad.mcap"
+        bad.write_bytes(data[:pos] + bytes([data[pos] ^ 0x5A]) + data[pos + 1:])
+        try:
+            _read_everything(bad)
+        except RecordingError as exc:
+            caught += 1
+            assert str(bad) in str(exc) and "\n" not in str(exc), (pos, exc)
+        else:
+            assert pos < summary_start, f"byte {pos} of the summary flipped unnoticed"
+    assert caught > len(positions) // 2

@@ -2,6 +2,7 @@
 
 from __future__ import annotations
 
+import dataclasses
 import signal
 from pathlib import Path
 
@@ -61,9 +62,8 @@ def original(path: Path) -> Path:
 
 def plain(value: object) -> object:
     """Decoded message as nested dicts and lists, for comparing values."""
-    slots = getattr(value, "__slots__", None)
-    if slots:
-        return {s: plain(getattr(value, s)) for s in slots}
+    if dataclasses.is_dataclass(value):
+        return {f.name: plain(getattr(value, f.name)) for f in dataclasses.fields(value)}
     if isinstance(value, list | tuple | np.ndarray):
         return [plain(v) for v in value]
     return value
@@ -129,7 +129,8 @@ def test_publish_clock_gives_the_recorded_log_times(tmp_path, env):
     ("params", "message"),
     [
         ({}, "parameter 'input' is required"),
-        ({"input": "SRC", "rate": 0.0}, "'rate' must be > 0"),
+        ({"input": "SRC", "rate": 0.0}, "'player.rate' = 0.0 is below its minimum"),
+        ({"input": "SRC", "rtae": 2.0}, "unknown parameter 'player.rtae'"),
         ({"input": "SRC", "topics": ["/nope"]}, "topic '/nope' is not in"),
         ({"input": "SRC", "publish_clock": True}, "the recording has /clock"),
         ({"input": "CUT"}, "truncated"),
