@@ -12,6 +12,7 @@ setup(
         ("share/ament_index/resource_index/packages", ["resource/" + package_name]),
         ("share/" + package_name, ["package.xml", *glob("README.md")]),
         ("share/" + package_name + "/config/paper", glob("config/paper/*.yaml")),
+        ("share/" + package_name + "/config/studies", glob("config/studies/*.yaml")),
         ("share/" + package_name + "/launch", glob("launch/*.launch.py")),
         ("bin", ["bin/rrr3"]),  # colcon puts <prefix>/bin on PATH: `rrr3` from any directory
     ],

@@ -14,10 +14,13 @@ in seconds, the instability grows in milliseconds.
 
 from __future__ import annotations
 
+from collections.abc import Callable, Sequence
 from dataclasses import dataclass
 
 import numpy as np
 from rrr3_model.dynamics import noc_dynamics
+from rrr3_model.kinematics import forward_kinematics
+from rrr3_model.params import RobotParams
 
 from rrr3_bringup.offline import ScenarioSetup
 
@@ -48,3 +51,16 @@ def afc_bound(setup: ScenarioSetup, samples: int = 2001) -> PathBound:
     kd = np.broadcast_to(setup.controller.gains.kd, 3)
     shifted = m - np.diag(kd * setup.controller.dt / 4.0)
     return PathBound(t=t, lambda_min=np.linalg.eigvalsh(m)[:, 0], bound=2.0 * np.linalg.eigvalsh(shifted)[:, 0])
+
+
+def mass_matrix_tracker(robot: RobotParams, initial_pose: Sequence[float]) -> Callable[[np.ndarray], np.ndarray]:
+    """q -> M(q) for a controller that reads joint angles only: the pose (the assembly mode) is tracked by
+    forward kinematics from the previous call's, starting at the plant's initial pose."""
+    pose = np.asarray(initial_pose, dtype=float)
+
+    def mass_matrix(q: np.ndarray) -> np.ndarray:
+        nonlocal pose
+        pose = forward_kinematics(robot, q, pose)
+        return noc_dynamics(robot, q, np.zeros(3), pose).M
+
+    return mass_matrix

@@ -56,7 +56,7 @@ _KEYS = {"name", "description", "scenarios", "set", "axes", "sample", "repeats",
          "diverged_torque", "chunk", "plots"}
 METRIC_COLUMNS = tuple(f for f in Metrics.__dataclass_fields__ if f not in ("name", "status"))
 COLUMNS_BEFORE = ("run", "scenario", "inertia", "repeat")
-COLUMNS_AFTER = ("outcome", "outcome_time_s", "status", "message", "samples", *METRIC_COLUMNS)
+COLUMNS_AFTER = ("outcome", "outcome_time_s", "status", "message", "samples", *METRIC_COLUMNS, "afc_residual")
 
 
 class StudyError(ValueError):
@@ -108,6 +108,7 @@ class Study:
     def fingerprint(self) -> str:
         """What decides the results: two studies with equal fingerprints produce the same table."""
         keyed = {k: v for k, v in asdict(self).items() if k not in ("plots", "source", "chunk")}
+        keyed["columns"] = COLUMNS_AFTER  # a table of another layout is another table
         return hashlib.sha256(json.dumps(keyed, sort_keys=True, default=str).encode()).hexdigest()[:16]
 
 
@@ -371,13 +372,22 @@ def _row(spec: RunSpec, run: RunData | None, error: str, study_torque: float) ->
             v[0] if isinstance(v, list) else v)
     if run is None:
         row.update(outcome="failed", outcome_time_s=0.0, status="failed", message=error, samples=0,
-                   **{m: math.nan for m in METRIC_COLUMNS})
+                   afc_residual=math.nan, **{m: math.nan for m in METRIC_COLUMNS})
         return row
     outcome, t_out = classify(run, study_torque)
     m = asdict(run_metrics(run)) if len(run) else {c: math.nan for c in METRIC_COLUMNS}
     row.update(outcome=outcome, outcome_time_s=t_out, status=run.status, message=run.message, samples=len(run),
-               **{c: m[c] for c in METRIC_COLUMNS})
+               afc_residual=afc_residual(run), **{c: m[c] for c in METRIC_COLUMNS})
     return row
+
+
+def afc_residual(run: RunData) -> float:
+    """RMS of the disturbance left after the AFC estimate, tau_d + Q*, over the RMS of tau_d: 0 is perfect
+    rejection, 1 none (NaN without a disturbance). Under PID Q* = 0, so it is 1."""
+    d = np.sqrt(np.mean(np.square(run.disturbance))) if len(run) else 0.0
+    if not d > 0:
+        return math.nan
+    return float(np.sqrt(np.mean(np.square(run.disturbance + run.q_star))) / d)
 
 
 def run_chunk(study: Study, runs: Sequence[RunSpec]) -> list[dict[str, Any]]:
@@ -416,12 +426,22 @@ def run_chunk(study: Study, runs: Sequence[RunSpec]) -> list[dict[str, Any]]:
 
 
 def _controller_factory(law: str, setup: ScenarioSetup) -> Callable[[Any], Any] | None:
+    """None for the paper's constant IN, else a builder of the estimated-IN controller (beyond the paper)."""
     if law == "constant":
         return None
-    from rrr3_control.inertia_estimation import estimated_inertia_controller
+    from rrr3_control.inertia_estimation import EstimatedInertiaController, ModelInertia, RLSInertia
 
-    return lambda config: estimated_inertia_controller(law, config, setup.plant.robot,
-                                                       setup.plant.config.initial_pose, setup.plant.config.working_mode)
+    from rrr3_bringup.stability import mass_matrix_tracker
+
+    def build(config: Any) -> EstimatedInertiaController:
+        if law == "rls":
+            estimator: Any = RLSInertia(initial=float(np.mean(config.inertia_estimate)))
+        else:
+            m = mass_matrix_tracker(setup.plant.robot, setup.plant.config.initial_pose)
+            estimator = ModelInertia(m, full=law == "model_full")
+        return EstimatedInertiaController(config, estimator)
+
+    return build
 
 
 # ---------------------------------------------------------------- the table on disk

@@ -4,6 +4,9 @@ Plot entries of a study file (`plots:`):
     {kind: curve, x: AXIS, y: METRIC, by: scenario, log_x: false, log_y: true, bound: true}
     {kind: heatmap, x: AXIS, y: AXIS, z: METRIC, by: scenario}
     {kind: boundary, x: AXIS, y: AXIS (optional), by: scenario, bound: true}
+    {kind: curve, ..., delay_line: true}        with x = a disturbance frequency: the pure one-sample-delay residual
+    {kind: bound_along_path}                      the AFC bound 2 lambda_min(M - Kd dt/4) along each scenario's path
+    {kind: inertia_convergence, scenario: NAME, law: rls, duration: 8}   IN_k of an estimated-IN run against M(q)
 A curve is the median over repeats with the min-max band, of completed runs only (diverged and singular
 points are marked along the bottom); a heatmap shows the median, cells with any unstable run hatched; a
 boundary is the fraction of runs that completed without diverging, 1-D as curves, 2-D as a map with the
@@ -29,8 +32,9 @@ if TYPE_CHECKING:
 
     from rrr3_bringup.study import Study
 
-KINDS = {"curve": ("x", "y"), "heatmap": ("x", "y", "z"), "boundary": ("x",)}
-_OPTIONAL = {"by", "log_x", "log_y", "bound", "title", "file", "y"}
+KINDS = {"curve": ("x", "y"), "heatmap": ("x", "y", "z"), "boundary": ("x",), "bound_along_path": (),
+         "inertia_convergence": ("scenario", "law")}
+_OPTIONAL = {"by", "log_x", "log_y", "bound", "title", "file", "y", "duration", "delay_line"}
 IN_PARAM = "controller_node.inertia_estimate"
 
 
@@ -56,6 +60,10 @@ def check_plots(study: Study) -> None:
         for key in KINDS[kind]:
             if key not in plot:
                 raise _fail(i, key, "missing")
+        if kind == "inertia_convergence" and plot["law"] not in ("rls", "model_diagonal", "model_full"):
+            raise _fail(i, "law", f"must be an estimated-IN law, got {plot['law']!r}")
+        if kind in ("bound_along_path", "inertia_convergence"):
+            continue
         for key in ("x",) + (("y",) if kind in ("heatmap", "boundary") else ()):
             if key in plot and plot[key] not in known_x:
                 raise _fail(i, key, f"must be an axis or one of {', '.join(COLUMNS_BEFORE)}, got {plot[key]!r}")
@@ -121,6 +129,9 @@ def curve(study: Study, df: pd.DataFrame, plot: dict[str, Any], ax: plt.Axes) ->
         ax.set_yscale("log")
     if plot.get("bound"):
         _draw_bounds(ax, study, df)
+    if plot.get("delay_line"):  # |1 - exp(-j omega dt)|: what a one-sample-old estimate leaves of a sine
+        w = np.geomspace(float(df[x].min()), float(df[x].max()), 200)
+        ax.plot(w, 2 * np.abs(np.sin(w * 1e-3 / 2)), "k:", lw=1, label="one-sample delay, 2|sin(omega dt/2)|")
     ax.grid(alpha=0.3)
     ax.legend(fontsize=8, title="x: diverged/singular" if (~_stable(df)).any() else None, title_fontsize=7)
 
@@ -182,7 +193,48 @@ def boundary(study: Study, df: pd.DataFrame, plot: dict[str, Any], ax: plt.Axes)
     ax.grid(alpha=0.3)
 
 
-_DRAW = {"curve": curve, "heatmap": heatmap, "boundary": boundary}
+def bound_along_path(study: Study, df: pd.DataFrame, plot: dict[str, Any], ax: plt.Axes) -> None:
+    from rrr3_bringup.stability import afc_bound
+    from rrr3_bringup.study import RunSpec, build_setup
+
+    for j, sc in enumerate(study.scenarios):
+        setup = build_setup(RunSpec(0, sc, "constant", 0, ()), study.fixed)
+        b = afc_bound(setup)
+        ax.plot(b.t, b.bound, color=f"C{j}", label=f"{sc.split('-')[0]}: 2 lambda_min(M - Kd dt/4), min {b.worst:.4f}")
+        ax.plot(b.t, 2 * b.lambda_min, color=f"C{j}", ls=":", lw=0.8)
+    ax.set_xlabel("t along the path (s)")
+    ax.set_ylabel("largest stable uniform IN (kg m^2)")
+    ax.grid(alpha=0.3)
+    ax.legend(fontsize=8, title="dotted: 2 lambda_min(M)", title_fontsize=7)
+
+
+def inertia_convergence(study: Study, df: pd.DataFrame, plot: dict[str, Any], ax: plt.Axes) -> None:
+    """One run of an estimated-IN law: its IN_k (the diagonal) against the true M_ii(q(t)) of the robot."""
+    from rrr3_model.dynamics import noc_dynamics
+
+    from rrr3_bringup.offline import run_offline
+    from rrr3_bringup.study import RunSpec, _controller_factory, build_setup
+
+    setup = build_setup(RunSpec(0, plot["scenario"], plot["law"], 0, ()), study.fixed)
+    built = []
+    factory = _controller_factory(plot["law"], setup)
+    n = round(float(plot.get("duration", setup.trajectory.duration)) / setup.controller.dt) + 1
+    run = run_offline(setup, n, controller=lambda cfg: built.append(factory(cfg)) or built[-1])
+    h = built[0].inertia_history
+    diag = np.diagonal(h, axis1=1, axis2=2) if h.ndim == 3 else h
+    m = noc_dynamics(setup.plant.robot, run.q_true, np.zeros_like(run.q_true), run.pose).M
+    for j in range(3):
+        ax.plot(run.t, diag[:, j], color=f"C{j}", label=f"estimate, joint {j + 1}")
+        ax.plot(run.t, m[:, j, j], color=f"C{j}", ls="--", lw=0.8, label=f"M_{j + 1}{j + 1}(q(t))")
+    ax.axhline(float(np.mean(setup.controller.inertia_estimate)), color="k", ls=":", lw=0.8, label="start (paper IN)")
+    ax.set_xlabel("t (s)")
+    ax.set_ylabel("IN (kg m^2)")
+    ax.grid(alpha=0.3)
+    ax.legend(fontsize=7, ncol=2)
+
+
+_DRAW = {"curve": curve, "heatmap": heatmap, "boundary": boundary, "bound_along_path": bound_along_path,
+         "inertia_convergence": inertia_convergence}
 
 
 def plot_study(study: Study, table: Path, out: Path) -> list[Path]:
