@@ -11,11 +11,13 @@ Timing of one control period [t_k, t_k+1):
 
 from __future__ import annotations
 
+import functools
 from dataclasses import dataclass, field
+from types import ModuleType
 
 import numpy as np
 from rrr3_model.dynamics import forward_dynamics
-from rrr3_model.integrate import DEFAULT_MARGIN, State, make_state, resolve_backend, rk4_step
+from rrr3_model.integrate import DEFAULT_MARGIN, State, check_margin, make_state, resolve_backend, rk4_step
 from rrr3_model.kinematics import DEFAULT_MODE, as_array, inverse_kinematics
 from rrr3_model.params import RobotParams
 
@@ -35,7 +37,7 @@ class PayloadChange:
 @dataclass(frozen=True)
 class PlantConfig:
     """The plant's settings (plant_params checks them: control_period and physics_dt > 0 s, torque_limit
-    > 0 N m, working_mode signs +1/-1, margin in [0, 1)); ``backend`` is 'numba', 'numpy' or 'auto'
+    > 0 N m, working_mode signs +1/-1, margin in [0.005, 1)); ``backend`` is 'numba', 'numpy' or 'auto'
     (numba where installed). Refused here, the one rule no single parameter's range can state:
     physics_dt must divide control_period."""
 
@@ -77,6 +79,13 @@ class PlantSample:
     pose: np.ndarray
 
 
+@functools.cache
+def _fast() -> ModuleType:
+    from rrr3_model import fast  # on first use: numba's import only when the backend wants it
+
+    return fast
+
+
 class Plant:
     """The robot and its sensors; `state` is the true state."""
 
@@ -86,9 +95,12 @@ class Plant:
         self._base_robot = robot
         self.disturbance = disturbance if disturbance is not None else NoDisturbance()
         self.sensors = sensors if sensors is not None else SensorSuite({}, config.control_period, seed=0)
-        self._payloads = sorted(config.payload_changes, key=lambda p: p.time)
+        # Each payload's robot built once: the compiled kernels pack a robot's constants once per object.
+        self._loaded = [(c.time, robot.with_payload(c.mass, c.inertia))
+                        for c in sorted(config.payload_changes, key=lambda p: p.time)]
+        check_margin(config.singularity_margin)  # `step` calls the kernel without integrate.rk4_step's checks
         # One backend for the integrator and the accelerometer's dynamics, chosen once, by the configuration.
-        self.backend = resolve_backend(getattr(config, "backend", "auto"))
+        self.backend = resolve_backend(config.backend)
         pose = np.asarray(config.initial_pose, dtype=float)
         theta = inverse_kinematics(robot, pose, config.working_mode)
         self.robot = self._robot_at(0.0)
@@ -100,9 +112,9 @@ class Plant:
 
     def _robot_at(self, t: float) -> RobotParams:
         robot = self._base_robot
-        for change in self._payloads:
-            if change.time <= t:
-                robot = robot.with_payload(change.mass, change.inertia)
+        for time, loaded in self._loaded:
+            if time <= t:
+                robot = loaded
         return robot
 
     @property
@@ -134,29 +146,35 @@ class Plant:
         self.applied = tau
         k0 = self.steps * self.config.substeps
         h = self.config.physics_dt
+        margin = self.config.singularity_margin
+        theta, theta_dot, pose = self.state.theta, self.state.theta_dot, self.state.pose
         for j in range(self.config.substeps):
             # Time from the step count, not by accumulation, so ROS and offline runs agree exactly.
             t0 = (k0 + j) * h
             self.robot = self._robot_at(t0)
-            s = State(t0, self.state.theta, self.state.theta_dot, self.state.pose)
+            if self.backend == "numba":
+                # integrate.rk4_step's numba path without its per-call checks (the config was checked once):
+                # the torque plus the disturbance at the RK4 stage times t0, t0 + h/2, t0 + h.
+                stages = np.empty((3, 3))
+                for r, dh in enumerate((0.0, 0.5 * h, h)):
+                    stages[r] = tau + self.disturbance(t0 + dh)
+                theta, theta_dot, pose = _fast().rk4_step(self.robot, t0, theta, theta_dot, pose, stages, h, margin)
+            else:
+                def total(t: float, _tau: np.ndarray = tau) -> np.ndarray:
+                    return _tau + self.disturbance(t)
 
-            def total(t: float, _tau: np.ndarray = tau) -> np.ndarray:
-                return _tau + self.disturbance(t)
-
-            self.state = rk4_step(self.robot, s, total, h, self.config.singularity_margin, self.backend)
+                s = rk4_step(self.robot, State(t0, theta, theta_dot, pose), total, h, margin, self.backend)
+                theta, theta_dot, pose = s.theta, s.theta_dot, s.pose
         self.steps += 1
-        self.state = State(self.steps * self.config.control_period, self.state.theta, self.state.theta_dot,
-                           self.state.pose)
+        self.state = State(self.steps * self.config.control_period, theta, theta_dot, pose)
         self.robot = self._robot_at(self.state.t)
         return self.state
 
     def _acceleration(self, tau: np.ndarray) -> np.ndarray:
         """thetaddot under the total torque `tau`, by the integrator's backend."""
         s = self.state
-        if self.backend == "numba":
-            from rrr3_model import fast  # the integrator's compiled dynamics: 200 us of numpy overhead saved
-
-            return fast.forward_dynamics(self.robot, s.theta, s.theta_dot, tau, s.pose)
+        if self.backend == "numba":  # the integrator's compiled dynamics: 200 us of numpy overhead saved
+            return _fast().forward_dynamics_state(self.robot, s.theta, s.theta_dot, tau, s.pose)
         return forward_dynamics(self.robot, s.theta, s.theta_dot, tau, s.pose)
 
     def warm_up(self) -> None:

@@ -2,8 +2,6 @@
 
 from __future__ import annotations
 
-from dataclasses import replace
-
 import numpy as np
 import pytest
 from rrr3_model.dynamics import forward_dynamics
@@ -17,17 +15,10 @@ from rrr3_model import fast
 TAU = np.array([0.4, -0.3, 0.2])
 
 
-def _config(backend: str) -> PlantConfig:
-    cfg = PlantConfig(initial_pose=(0.5, 0.2887, 0.05))
-    if not hasattr(cfg, "backend"):  # until PlantConfig carries its `backend` field
-        object.__setattr__(cfg, "backend", backend)
-        return cfg
-    return replace(cfg, backend=backend)
-
-
 def _moving_plant(backend: str = "auto") -> Plant:
     """A plant a few periods into a motion, so velocity, torque and disturbance are all non-zero."""
-    plant = Plant(paper_robot(), _config(backend), ConstantDisturbance(1.5))
+    plant = Plant(paper_robot(), PlantConfig(initial_pose=(0.5, 0.2887, 0.05), backend=backend),
+                  ConstantDisturbance(1.5))
     for _ in range(5):
         plant.step(TAU)
     assert np.all(plant.state.theta_dot != 0.0)
