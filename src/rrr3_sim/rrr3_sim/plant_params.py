@@ -7,7 +7,7 @@ from collections.abc import Mapping
 from dataclasses import dataclass
 from typing import Any
 
-from rrr3_model.params import RobotParams, load_robot
+from rrr3_model.params import RobotParams, RobotParamsError, load_robot
 from rrr3_ros.param_spec import DEFAULT_PERIOD, TIMING_MODES, ParamError, ParamGroup, ParamSpec, group, param
 
 from rrr3_sim.disturbances import (
@@ -90,7 +90,8 @@ class PlantParams(ParamGroup):
                                             length=3, min=-10.0, max=10.0)
     working_mode: tuple[int, ...] = param([1, 1, 1], "elbow sign per leg (theta = alpha + s psi)", length=3,
                                           choices=(-1, 1))
-    singularity_margin: float = param(0.02, "stop when a singularity measure falls below this", min=0.0, max=0.99)
+    singularity_margin: float = param(0.02, "stop when a singularity measure falls below this (>= 0.005: below it "
+                                      "a step can cross onto another assembly mode)", min=0.005, max=0.99)
     command_timeout: float = param(0.1, "s without a valid command before the safe state (zero torque); wall "
                                    "time in realtime mode", min=1e-3, max=3600.0)
     min_subscribers: int = param(1, "lockstep: joint_states readers to wait for before the first sample",
@@ -151,7 +152,10 @@ def plant_setup(values: Mapping[str, Any]) -> PlantSetup:
     """Build the plant's parts from its parameters: a PlantParams, or a mapping of ROS names (checked here;
     ParamError naming the parameter)."""
     p = values if isinstance(values, PlantParams) else PlantParams.from_values(values, "plant_node")
-    robot = load_robot(p.robot_file or None).with_gravity(p.gravity)
+    try:
+        robot = load_robot(p.robot_file or None).with_gravity(p.gravity)
+    except RobotParamsError as exc:
+        raise ParamError(f"parameter 'plant_node.robot_file': {exc}") from None
     changes = (PayloadChange(p.payload.time, p.payload.mass, p.payload.inertia),) \
         if p.payload.mass > 0 or p.payload.inertia > 0 else ()
     try:

@@ -9,8 +9,8 @@ from dataclasses import dataclass
 from typing import Any
 
 from rrr3_model.kinematics import DEFAULT_MODE
-from rrr3_model.params import RobotParams
-from rrr3_ros.param_spec import DEFAULT_PERIOD, TIMING_MODES, ParamGroup, ParamSpec, param
+from rrr3_model.params import RobotParams, RobotParamsError, load_robot
+from rrr3_ros.param_spec import DEFAULT_PERIOD, TIMING_MODES, ParamError, ParamGroup, ParamSpec, param
 
 from rrr3_trajectory.config import PATHS, trajectory_from_config
 from rrr3_trajectory.setpoints import TrajectoryGenerator
@@ -63,8 +63,13 @@ def path_config(values: Mapping[str, Any]) -> dict[str, Any]:
     return {k: values[k] for k in PATH_KEYS}
 
 
-def trajectory_setup(values: Mapping[str, Any], robot: RobotParams) -> TrajectoryGenerator:
+def trajectory_setup(values: Mapping[str, Any], robot: RobotParams | None = None) -> TrajectoryGenerator:
     """Check trajectory_node parameters (a TrajectoryParams, or a mapping of ROS names; ParamError naming the
-    parameter) and build the checked generator."""
+    parameter) and build the checked generator, for ``robot`` (None: the one of the robot_file parameter)."""
     p = values if isinstance(values, TrajectoryParams) else TrajectoryParams.from_values(values, "trajectory_node")
+    if robot is None:
+        try:
+            robot = load_robot(p.robot_file or None)
+        except RobotParamsError as exc:
+            raise ParamError(f"parameter 'trajectory_node.robot_file': {exc}") from None
     return trajectory_from_config(p, robot)
