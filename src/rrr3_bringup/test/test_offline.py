@@ -103,6 +103,8 @@ def _bad(tmp_path: Path, text: str) -> Scenario:
          "'plant_node.initial_pose' must have 3 elements"),
         ("trajectory_node:\n  ros__parameters:\n    speed: 7.0\n", "'trajectory_node.speed' = 7.0 is above its maximum 1.0"),
         ("plant_node:\n  ros__parameters:\n    physics_dt: 0.0003\n", "must divide 'control_period'"),
+        ("plant_node:\n  ros__parameters:\n    singularity_margin: 0.0\n",
+         "'plant_node.singularity_margin' = 0.0 is below its minimum 0.005"),
         ("plant_node:\n  parameters: {}\n", "exactly one key 'ros__parameters'"),
         ("plant_node: [\n", "not valid YAML"),
         ("trajectory_node:\n  ros__parameters:\n    publish_period: 0.002\n",
