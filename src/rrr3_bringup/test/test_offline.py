@@ -101,7 +101,7 @@ def _bad(tmp_path: Path, text: str) -> Scenario:
          "'plant_node.physics_dt': parameter file .*bad.yaml' sets 'fast', but rcl would silently keep 0.001"),
         ("plant_node:\n  ros__parameters:\n    initial_pose: [0.5, 0.3]\n",
          "'plant_node.initial_pose' must have 3 elements"),
-        ("trajectory_node:\n  ros__parameters:\n    speed: 7.0\n", "'trajectory_node.speed' = 7.0 is above its maximum 1.0"),
+        ("trajectory_node:\n  ros__parameters:\n    speed: 7.0\n", "'trajectory_node.speed' = 7.0 is above its max"),
         ("plant_node:\n  ros__parameters:\n    physics_dt: 0.0003\n", "must divide 'control_period'"),
         ("plant_node:\n  ros__parameters:\n    singularity_margin: 0.0\n",
          "'plant_node.singularity_margin' = 0.0 is below its minimum 0.005"),

@@ -7,7 +7,7 @@ from collections.abc import Mapping
 from dataclasses import dataclass
 from typing import Any
 
-from rrr3_ros.param_spec import DEFAULT_PERIOD, TIMING_MODES, ParamGroup, ParamSpec, param
+from rrr3_ros.param_spec import DEFAULT_PERIOD, ParamGroup, ParamSpec, joint_names_param, param, timing_mode_param
 
 from rrr3_control.controller import ControllerConfig, Mode
 from rrr3_control.pid import DERIVATIVE_MODES, PIDGains
@@ -17,10 +17,8 @@ GAIN_MAX = 1e4
 
 @dataclass(frozen=True)
 class ControllerParams(ParamGroup):
-    joint_names: tuple[str, ...] = param(["joint1", "joint2", "joint3"], "actuated joints, in command order",
-                                         length=3)
-    timing_mode: str = param("lockstep", "lockstep: one command per sensor sample; realtime: wall-clock timer",
-                             choices=TIMING_MODES)
+    joint_names: tuple[str, ...] = joint_names_param("command")
+    timing_mode: str = timing_mode_param("one command per sensor sample")
     control_period: float = param(DEFAULT_PERIOD, "control period, s (1 kHz default)", min=1e-5, max=1.0)
     mode: str = param("pid_afc", "control law: PID alone (eq. 24) or PID plus AFC (eq. 24 + 27)",
                       choices=tuple(m.value for m in Mode), read_only=False)

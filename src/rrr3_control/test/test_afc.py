@@ -1,7 +1,6 @@
 import math
 
 import numpy as np
-import pytest
 from rrr3_control.afc import AFC
 
 

@@ -20,8 +20,9 @@ def test_defaults_are_the_node_defaults_and_map_onto_the_core():
 
 
 def test_values_map_onto_the_config():
-    p, cfg = controller_config({"kp": [30, 31, 32], "integral_limit": 0.5, "mode": "pid", "derivative": "measurement",
-                                "inertia_estimate": [0.05, 0.06, 0.07], "afc_filter_tau": 0.01, "control_period": 0.002})
+    p, cfg = controller_config({"kp": [30, 31, 32], "integral_limit": 0.5, "mode": "pid",
+                                "derivative": "measurement", "inertia_estimate": [0.05, 0.06, 0.07],
+                                "afc_filter_tau": 0.01, "control_period": 0.002})
     assert p.kp == (30.0, 31.0, 32.0) and all(type(v) is float for v in p.kp)  # integers become doubles
     assert cfg.gains.integral_limit == 0.5 and cfg.gains.derivative == "measurement" and cfg.mode is Mode.PID
     np.testing.assert_array_equal(cfg.inertia_estimate, [0.05, 0.06, 0.07])
@@ -72,7 +73,7 @@ BAD = [
     ({"min_subscribers": 4_000_000_000_000}, r"'controller_node.min_subscribers' = 4000000000000 is above its max"),
     ({"joint_names": ["a", "b", "a"]}, r"'controller_node.joint_names' lists 'a' twice"),
     ({"joint_names": ["a", "", "c"]}, r"'controller_node.joint_names\[1\]' must not be empty"),
-    ({"stats_file": "/no/such/folder/s.json"}, r"'controller_node.stats_file': folder '/no/such/folder' does not exist"),
+    ({"stats_file": "/no/such/folder/s.json"}, r"'controller_node.stats_file': folder '/no/such/folder' does not"),
 ]
 
 

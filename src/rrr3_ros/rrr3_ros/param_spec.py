@@ -150,6 +150,16 @@ def param(default: ParamValue, description: str, *, min: float | None = None, ma
     return field(default=_frozen(default), metadata={_SPEC: spec})
 
 
+def joint_names_param(order: str) -> Any:
+    """A loop node's joint_names field: the actuated joints, in the order of its ``order`` arrays."""
+    return param(["joint1", "joint2", "joint3"], f"actuated joints, in {order} order", length=3)
+
+
+def timing_mode_param(lockstep: str) -> Any:
+    """A loop node's timing_mode field; ``lockstep`` says what the node does per step of the loop."""
+    return param("lockstep", f"lockstep: {lockstep}; realtime: wall-clock timer", choices=TIMING_MODES)
+
+
 def group(cls: type[ParamGroup], label: str = "") -> Any:
     """A schema field holding a nested group; its parameters are named ``<field>.<name>`` and their
     descriptions start with ``label``."""

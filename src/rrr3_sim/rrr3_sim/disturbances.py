@@ -57,14 +57,11 @@ class NoDisturbance:
         return "no disturbance"
 
 
-@dataclass(frozen=True)
-class ConstantDisturbance:
-    """tau_d,j = magnitude (Nm) on each listed joint j while start <= t < stop.
+@dataclass(frozen=True, kw_only=True)
+class _OnJoints:
+    """What the constant and the harmonic disturbance share: they act on ``joints`` (distinct indices in
+    [0, n)) while start <= t < stop (start finite, stop > start; inf: never stops), zero elsewhere."""
 
-    joints: distinct indices in [0, n); start finite, stop > start (inf: never stops).
-    """
-
-    magnitude: float
     joints: tuple[int, ...] = (0, 1, 2)
     start: float = 0.0
     stop: float = math.inf
@@ -73,41 +70,46 @@ class ConstantDisturbance:
     def __call__(self, t: float) -> FloatArray:
         out = np.zeros(self.n)
         if self.start <= t < self.stop:
-            out[list(self.joints)] = self.magnitude
+            out[list(self.joints)] = self.value(t)
         return out
 
-    def describe(self) -> str:
-        text = f"constant {self.magnitude:g} Nm {_joints_text(self.joints)}"
-        return text + _window_text(self.start, self.stop)
+    def value(self, t: float) -> float:
+        """The torque on each listed joint at a time t inside the window, Nm."""
+        raise NotImplementedError
+
+    def where(self) -> str:
+        return f"{_joints_text(self.joints)}{_window_text(self.start, self.stop)}"
 
 
 @dataclass(frozen=True)
-class HarmonicDisturbance:
+class ConstantDisturbance(_OnJoints):
+    """tau_d,j = magnitude (Nm) on each listed joint j while start <= t < stop."""
+
+    magnitude: float
+
+    def value(self, t: float) -> float:
+        return self.magnitude
+
+    def describe(self) -> str:
+        return f"constant {self.magnitude:g} Nm {self.where()}"
+
+
+@dataclass(frozen=True)
+class HarmonicDisturbance(_OnJoints):
     """tau_d,j = amplitude sin(omega (t - start) + phase) (Nm, rad/s, rad) on each listed
-    joint j while start <= t < stop; the paper's case is amplitude 2, omega 5. Fields as in
-    ConstantDisturbance."""
+    joint j while start <= t < stop; the paper's case is amplitude 2, omega 5."""
 
     amplitude: float
     omega: float
     phase: float = 0.0
-    joints: tuple[int, ...] = (0, 1, 2)
-    start: float = 0.0
-    stop: float = math.inf
-    n: int = 3
 
-    def __call__(self, t: float) -> FloatArray:
-        out = np.zeros(self.n)
-        if self.start <= t < self.stop:
-            out[list(self.joints)] = self.amplitude * math.sin(
-                self.omega * (t - self.start) + self.phase
-            )
-        return out
+    def value(self, t: float) -> float:
+        return self.amplitude * math.sin(self.omega * (t - self.start) + self.phase)
 
     def describe(self) -> str:
         arg = "t" if self.start == 0.0 else f"(t - {self.start:g})"
         phase = "" if self.phase == 0.0 else f" {'+' if self.phase > 0 else '-'} {abs(self.phase):g}"
-        text = f"harmonic {self.amplitude:g} sin({self.omega:g} {arg}{phase}) Nm"
-        return f"{text} {_joints_text(self.joints)}{_window_text(self.start, self.stop)}"
+        return f"harmonic {self.amplitude:g} sin({self.omega:g} {arg}{phase}) Nm {self.where()}"
 
 
 @dataclass(frozen=True)

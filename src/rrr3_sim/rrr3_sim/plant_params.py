@@ -8,7 +8,16 @@ from dataclasses import dataclass
 from typing import Any
 
 from rrr3_model.params import RobotParams, RobotParamsError, load_robot
-from rrr3_ros.param_spec import DEFAULT_PERIOD, TIMING_MODES, ParamError, ParamGroup, ParamSpec, group, param
+from rrr3_ros.param_spec import (
+    DEFAULT_PERIOD,
+    ParamError,
+    ParamGroup,
+    ParamSpec,
+    group,
+    joint_names_param,
+    param,
+    timing_mode_param,
+)
 
 from rrr3_sim.disturbances import (
     CompositeDisturbance,
@@ -77,12 +86,10 @@ class PlantParams(ParamGroup):
                           builtin=True),)
 
     robot_file: str = param("", "robot YAML file; empty = the paper's robot (rrr3_model/robot.yaml)", path="read")
-    joint_names: tuple[str, ...] = param(["joint1", "joint2", "joint3"], "names of the actuated joints, in order",
-                                         length=3)
+    joint_names: tuple[str, ...] = joint_names_param("joint_states")
     gravity: tuple[float, ...] = param([0.0, 0.0], "in-plane gravity vector, m/s^2 (paper scenarios: horizontal "
                                        "plane)", length=2, min=-100.0, max=100.0)
-    timing_mode: str = param("lockstep", "lockstep: advance one period per command and own /clock; realtime: "
-                             "wall-clock timer", choices=TIMING_MODES)
+    timing_mode: str = timing_mode_param("advance one period per command and own /clock")
     control_period: float = param(DEFAULT_PERIOD, "sample/command period, s", min=1e-5, max=1.0)
     physics_dt: float = param(0.001, "RK4 physics step, s; must divide control_period", min=1e-6, max=1.0)
     torque_limit: float = param(100.0, "actuator saturation per joint, N m", min=1e-6, max=TAU_MAX)
@@ -139,10 +146,11 @@ def _disturbance(d: DisturbanceParams) -> Disturbance:
     parts: list[Disturbance] = []
     for value in dict.fromkeys(v for v in d.constant if v != 0.0):
         joints = tuple(j for j, v in enumerate(d.constant) if v == value)
-        parts.append(ConstantDisturbance(value, joints, d.start, stop))
+        parts.append(ConstantDisturbance(value, joints=joints, start=d.start, stop=stop))
     for value in dict.fromkeys(v for v in d.harmonic_amplitude if v != 0.0):
         joints = tuple(j for j, v in enumerate(d.harmonic_amplitude) if v == value)
-        parts.append(HarmonicDisturbance(value, d.harmonic_omega, d.harmonic_phase, joints, d.start, stop))
+        parts.append(HarmonicDisturbance(value, d.harmonic_omega, d.harmonic_phase, joints=joints, start=d.start,
+                                         stop=stop))
     if not parts:
         return NoDisturbance()
     return parts[0] if len(parts) == 1 else CompositeDisturbance(tuple(parts))

@@ -33,12 +33,12 @@ def test_the_new_loop_parameters_have_their_defaults_and_ranges():
 
 def test_disturbance_is_built_directly_one_part_per_magnitude():
     same = plant_setup({"disturbance.constant": [5.0, 5.0, 5.0]}).disturbance
-    assert same == ConstantDisturbance(5.0, (0, 1, 2), 0.0, math.inf)
+    assert same == ConstantDisturbance(5.0, joints=(0, 1, 2), start=0.0, stop=math.inf)
     mixed = plant_setup({"disturbance.constant": [5.0, 5.0, 0.0], "disturbance.harmonic_amplitude": [0.0, 0.0, 2.0],
                          "disturbance.start": 1.0, "disturbance.stop": 3.0}).disturbance
     assert isinstance(mixed, CompositeDisturbance)
-    assert mixed.parts == (ConstantDisturbance(5.0, (0, 1), 1.0, 3.0),
-                           HarmonicDisturbance(2.0, 5.0, 0.0, (2,), 1.0, 3.0))
+    assert mixed.parts == (ConstantDisturbance(5.0, joints=(0, 1), start=1.0, stop=3.0),
+                           HarmonicDisturbance(2.0, 5.0, 0.0, joints=(2,), start=1.0, stop=3.0))
     assert plant_setup({}).disturbance == NoDisturbance()
 
 

@@ -10,7 +10,15 @@ from typing import Any
 
 from rrr3_model.kinematics import DEFAULT_MODE
 from rrr3_model.params import RobotParams, RobotParamsError, load_robot
-from rrr3_ros.param_spec import DEFAULT_PERIOD, TIMING_MODES, ParamError, ParamGroup, ParamSpec, param
+from rrr3_ros.param_spec import (
+    DEFAULT_PERIOD,
+    ParamError,
+    ParamGroup,
+    ParamSpec,
+    joint_names_param,
+    param,
+    timing_mode_param,
+)
 
 from rrr3_trajectory.config import PATHS, trajectory_from_config
 from rrr3_trajectory.setpoints import TrajectoryGenerator
@@ -26,10 +34,8 @@ PATH_KEYS = ("path", "vertices", "phi", "timing", "speed", "edge_durations", "re
 
 @dataclass(frozen=True)
 class TrajectoryParams(ParamGroup):
-    joint_names: tuple[str, ...] = param(["joint1", "joint2", "joint3"], "actuated joints, in setpoint order",
-                                         length=3)
-    timing_mode: str = param("lockstep", "lockstep: one setpoint per /clock tick; realtime: wall-clock timer",
-                             choices=TIMING_MODES)
+    joint_names: tuple[str, ...] = joint_names_param("setpoint")
+    timing_mode: str = timing_mode_param("one setpoint per /clock tick")
     publish_period: float = param(DEFAULT_PERIOD, "setpoint period, s: the realtime timer's period; in lockstep "
                                   "the look-ahead (must equal the plant's control_period)", min=1e-5, max=1.0)
     stats_file: str = param("", "write a JSON summary (messages published) here at exit", path="write")
