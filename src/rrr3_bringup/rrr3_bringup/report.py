@@ -16,7 +16,15 @@ matplotlib.use("Agg")
 import matplotlib.pyplot as plt
 import numpy as np
 
-from rrr3_bringup.metrics import Metrics, csv_table, json_table, markdown_table, run_metrics, split_name
+from rrr3_bringup.metrics import (
+    Metrics,
+    csv_table,
+    json_table,
+    markdown_table,
+    run_metrics,
+    split_name,
+    window_ratios,
+)
 from rrr3_bringup.run_data import RunData
 
 _STYLE = {"pid": ("PID", "tab:red", "-"), "pid_afc": ("PID+AFC", "tab:blue", "-")}
@@ -37,8 +45,9 @@ def _groups(runs: Sequence[RunData]) -> dict[str, dict[str, RunData]]:
     return out
 
 
-def _mark_stop(ax: plt.Axes, run: RunData, x: float, y: float) -> None:
-    if run.status != "completed":
+def _mark_stop(ax: plt.Axes, run: RunData) -> None:
+    if run.status != "completed" and len(run):
+        x, y = 1e3 * run.pose[-1, 0], 1e3 * run.pose[-1, 1]
         ax.plot([x], [y], "kx", ms=10)
         ax.annotate(f"{run.status} at t={run.t[-1]:.2f} s", (x, y), fontsize=8)
 
@@ -50,7 +59,7 @@ def path_figure(base: str, pair: dict[str, RunData], out: Path) -> Path:
     for ctrl, run in sorted(pair.items()):
         label, color, ls = _STYLE.get(ctrl, (ctrl, "tab:gray", "-"))
         ax.plot(1e3 * run.pose[:, 0], 1e3 * run.pose[:, 1], color=color, ls=ls, lw=1.2, label=label)
-        _mark_stop(ax, run, 1e3 * run.pose[-1, 0], 1e3 * run.pose[-1, 1])
+        _mark_stop(ax, run)
     ax.set_xlabel("x (mm)")
     ax.set_ylabel("y (mm)")
     ax.set_aspect("equal", adjustable="datalim")
@@ -94,34 +103,40 @@ def disturbance_figure(run: RunData, out: Path) -> Path:
     return _save(fig, path)
 
 
-def loop_figure(name: str, diag: dict[str, np.ndarray], period: float, out: Path) -> Path:
-    """The controller's loop diagnostics: achieved period, latency and missed deadlines per window."""
-    fig, (a1, a2, a3) = plt.subplots(3, 1, figsize=(7, 6), sharex=True)
+# The loop diagnostics a figure shows, where the recording has them: (key, panel, label).
+LOOP_CURVES = (
+    ("period_p50_s", 0, "period p50"), ("period_max_s", 0, "period max"),
+    ("latency_p50_s", 1, "latency p50"), ("latency_p99_s", 1, "latency p99"), ("compute_mean_s", 1, "compute mean"),
+    ("missed_deadlines", 2, "missed deadlines"),
+)
+
+
+def loop_figure(name: str, diag: dict[str, np.ndarray], period: float, out: Path) -> Path | None:
+    """The controller's loop diagnostics per /diagnostics window (achieved period, latency, missed deadlines):
+    the curves whose keys the recording has; None if it has none of them."""
+    present = [c for c in LOOP_CURVES if c[0] in diag and np.any(np.isfinite(diag[c[0]]))]
+    if not present or not diag["t"].size:
+        return None
+    fig, axes = plt.subplots(3, 1, figsize=(7, 6), sharex=True)
     t = diag["t"]
-    a1.plot(t, 1e3 * diag["period_p50_s"], label="period p50")
-    a1.plot(t, 1e3 * diag["period_max_s"], label="period max", alpha=0.7)
-    a1.axhline(1e3 * period, color="k", ls="--", lw=0.8, label="nominal")
-    a1.set_ylabel("period (ms)")
-    a2.plot(t, 1e3 * diag["latency_p50_s"], label="latency p50")
-    a2.plot(t, 1e3 * diag["latency_p99_s"], label="latency p99", alpha=0.7)
-    a2.plot(t, 1e3 * diag["compute_mean_s"], label="compute mean", alpha=0.7)
-    a2.set_ylabel("ms")
-    a3.bar(t, diag["missed_deadlines"], width=0.08, color="tab:red")
-    a3.set_ylabel("missed / window")
-    a3.set_xlabel("wall time of the window (s)")
-    for a in (a1, a2):
-        a.legend(fontsize=8)
-    for a in (a1, a2, a3):
-        a.grid(alpha=0.3)
-    a1.set_title(f"Controller loop: {name}")
-    path = out / f"loop_{name}.png"
-    return _save(fig, path)
+    for key, panel, label in present:
+        scale = 1.0 if key == "missed_deadlines" else 1e3
+        axes[panel].plot(t, scale * diag[key], label=label)
+    axes[0].axhline(1e3 * period, color="k", ls="--", lw=0.8, label="nominal")
+    for ax, unit in zip(axes, ("period (ms)", "ms", "per window"), strict=True):
+        ax.set_ylabel(unit)
+        ax.grid(alpha=0.3)
+        ax.legend(fontsize=8)
+    axes[-1].set_xlabel("wall time of the window (s)")
+    axes[0].set_title(f"Controller loop: {name}")
+    return _save(fig, out / f"loop_{name}.png")
 
 
 def write_report(runs: Sequence[RunData], out: Path, title: str = "rrr3 results") -> list[Metrics]:
     """Write metrics.md/.csv/.json and every figure into `out`; returns the metrics."""
     out.mkdir(parents=True, exist_ok=True)
     metrics = [run_metrics(r) for r in runs]
+    windows = window_ratios(runs)
     figures: list[Path] = []
     for base, pair in _groups(runs).items():
         figures.append(path_figure(base, pair, out))
@@ -129,11 +144,17 @@ def write_report(runs: Sequence[RunData], out: Path, title: str = "rrr3 results"
         if "pid_afc" in pair and np.any(pair["pid_afc"].disturbance != 0):
             figures.append(disturbance_figure(pair["pid_afc"], out))
     notes = [f"- `{r.name}`: {r.status}: {r.message}" for r in runs if r.status != "completed"]
-    md = [f"# {title}\n", markdown_table(metrics)]
+    audits = [f"- `{r.name}`: {r.audit_summary()}" for r in runs if r.audit_summary()]
+    md = [f"# {title}\n", markdown_table(metrics, windows)]
+    if any(not w.whole for w in windows.values()):
+        md.append("AFC/PID: position RMS of PID+AFC over PID over the time both runs cover; marked where that is "
+                  "less than the runs (a run stopped early), n/a where they share no sample.\n")
     if notes:
         md += ["\nRuns stopped early:\n", *notes, ""]
+    if audits:
+        md += ["\nRecorded messages set aside or missing (per topic; `rrr3_bringup.analysis`):\n", *audits, ""]
     md += ["\n## Figures\n", *[f"![{p.stem}]({p.name})" for p in figures]]
     (out / "metrics.md").write_text("\n".join(md) + "\n")
-    (out / "metrics.csv").write_text(csv_table(metrics))
-    (out / "metrics.json").write_text(json_table(metrics))
+    (out / "metrics.csv").write_text(csv_table(metrics, windows))
+    (out / "metrics.json").write_text(json_table(metrics, windows))
     return metrics

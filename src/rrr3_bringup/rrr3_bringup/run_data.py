@@ -12,6 +12,10 @@ from dataclasses import dataclass, field, fields, replace
 
 import numpy as np
 
+# Why a recorded run lacks a message (RunData.audit): set aside as the loop would have refused it, or noted.
+REJECTED = ("wrong_names", "wrong_size", "non_finite", "no_point", "off_grid", "before_start", "conflicting")
+NOTED = ("missing", "not_recorded", "absent", "held", "resent", "outside_window", "unmatched")
+
 RUN_FIELDS = (
     "t", "q_des", "qd_des", "q", "qd", "effort", "acceleration", "pose_des", "pose",
     "tau_cmd", "disturbance", "q_star", "q_true", "qd_true", "tau_applied",
@@ -39,13 +43,25 @@ class RunData:
     status: str = "completed"  # or "singular" / "failed"
     message: str = ""
     meta: dict[str, str] = field(default_factory=dict)
+    # A recorded run's messages per topic that analysis set aside or found missing, by reason
+    # (rrr3_bringup.analysis.REJECTED / NOTED); empty for offline runs.
+    audit: dict[str, dict[str, int]] = field(default_factory=dict)
 
     def __len__(self) -> int:
         return int(self.t.shape[0])
 
     def head(self, n: int) -> RunData:
-        """The first `n` samples (a ROS run goes on for a few periods after the path ends)."""
+        """The first `n` samples."""
         return replace(self, **{k: v[:n] for k, v in self.arrays().items()})
 
     def arrays(self) -> dict[str, np.ndarray]:
         return {f.name: getattr(self, f.name) for f in fields(self) if f.name in RUN_FIELDS}
+
+    def audit_summary(self) -> str:
+        """What analysis set aside or found missing, per topic ('' if nothing): refusals first."""
+        parts = []
+        for topic, counts in sorted(self.audit.items()):
+            items = [f"{k} {counts[k]}" for k in (*REJECTED, *NOTED) if counts.get(k)]
+            if items:
+                parts.append(f"{topic}: {', '.join(items)}")
+        return "; ".join(parts)

@@ -37,7 +37,7 @@ def test_names_and_ratios():
     ms = [run_metrics(synthetic("a-b-pid", 0.004, 0.0)), run_metrics(synthetic("a-b-pid_afc", 0.001, 0.0))]
     assert afc_ratios(ms) == {"a-b": pytest.approx(0.25)}
     assert "0.250" in markdown_table(ms)
-    assert csv_table(ms).splitlines()[2].endswith("0.25")
+    assert csv_table(ms).splitlines()[2].endswith("0.25,")
 
 
 def test_report_writes_tables_and_figures(tmp_path):
