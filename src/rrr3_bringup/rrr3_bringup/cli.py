@@ -132,7 +132,9 @@ def _ros(args: argparse.Namespace) -> int:
 
 
 def _analyse(args: argparse.Namespace) -> int:
-    """Report (tables, figures, loop diagnostics) from recordings; with --offline, the comparison too."""
+    """Report (tables, figures, loop diagnostics) from recordings; with --offline, the comparison too.
+
+    Exit status 1 if a recording holds no plant sample (its row reads n/a), else 0."""
     from rrr3_bringup.analysis import compare, load_run, loop_diagnostics
     from rrr3_bringup.report import loop_figure
 
@@ -142,28 +144,30 @@ def _analyse(args: argparse.Namespace) -> int:
     lines = ["| run | samples | max abs diff q (rad) | max abs diff tau (Nm) |", "|---|---|---|---|"]
     for f in args.recording:
         path = Path(f)
-        name = path.parent.name if path.name == "run.mcap" else path.stem
-        run = load_run(path, name)
+        run = load_run(path)  # named by its rrr3.scenario, else its folder (run.mcap) or file name
         runs.append(run)
+        if not len(run):
+            print(f"rrr3 analyse: {run.name}: {run.message}", file=sys.stderr)
+        elif run.audit_summary():
+            print(f"rrr3 analyse: {run.name}: set aside or missing: {run.audit_summary()}", file=sys.stderr)
         try:
-            diag = loop_diagnostics(path)
-            if diag["t"].size:
-                loop_figure(name, diag, 1e-3, out)
+            period = float(run.meta.get("period_ns", "1e6")) * 1e-9
+            loop_figure(run.name, loop_diagnostics(path), period, out)
         except ValueError as exc:
-            print(f"rrr3 analyse: {name}: no loop diagnostics: {exc}", file=sys.stderr)
+            print(f"rrr3 analyse: {run.name}: no loop diagnostics: {exc}", file=sys.stderr)
         if args.offline:
             params = path.parent / "params.yaml"
             if not params.is_file():
                 raise ValueError(f"--offline needs the run's params.yaml beside '{path}'")
-            off = run_offline(load_scenario(Scenario(name, (params,))), n_samples=len(run))
+            off = run_offline(load_scenario(Scenario(run.name, (params,))), n_samples=max(len(run), 1))
             d = compare(run, off)
-            lines.append(f"| {name} | {len(run)} | {d['max_abs_diff_q']:.3g} | {d['max_abs_diff_tau_cmd']:.3g} |")
-    metrics = write_report(runs, out, "rrr3 analysis of recordings")
-    print(markdown_table(metrics))
+            lines.append(f"| {run.name} | {len(run)} | {d['max_abs_diff_q']:.3g} | {d['max_abs_diff_tau_cmd']:.3g} |")
+    write_report(runs, out, "rrr3 analysis of recordings")
+    print((out / "metrics.md").read_text().split("\n## Figures")[0])  # the tables and notes, not the figure list
     if args.offline:
         (out / "ros_vs_offline.md").write_text("\n".join(lines) + "\n")
         print("\n".join(lines))
-    return 0
+    return 1 if any(not len(r) for r in runs) else 0
 
 
 def main(argv: Sequence[str] | None = None) -> int:
