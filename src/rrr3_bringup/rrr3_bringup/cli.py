@@ -149,7 +149,7 @@ def _analyse(args: argparse.Namespace) -> int:
         if not len(run):
             print(f"rrr3 analyse: {run.name}: {run.message}", file=sys.stderr)
         elif run.audit_summary():
-            print(f"rrr3 analyse: {run.name}: set aside or missing: {run.audit_summary()}", file=sys.stderr)
+            print(f"rrr3 analyse: {run.name}: refused or lacking: {run.audit_summary()}", file=sys.stderr)
         try:
             period = float(run.meta.get("period_ns", "1e6")) * 1e-9
             loop_figure(run.name, loop_diagnostics(path), period, out)

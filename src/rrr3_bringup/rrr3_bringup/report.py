@@ -25,7 +25,7 @@ from rrr3_bringup.metrics import (
     split_name,
     window_ratios,
 )
-from rrr3_bringup.run_data import RunData
+from rrr3_bringup.run_data import NOTED, RunData
 
 _STYLE = {"pid": ("PID", "tab:red", "-"), "pid_afc": ("PID+AFC", "tab:blue", "-")}
 
@@ -145,6 +145,7 @@ def write_report(runs: Sequence[RunData], out: Path, title: str = "rrr3 results"
             figures.append(disturbance_figure(pair["pid_afc"], out))
     notes = [f"- `{r.name}`: {r.status}: {r.message}" for r in runs if r.status != "completed"]
     audits = [f"- `{r.name}`: {r.audit_summary()}" for r in runs if r.audit_summary()]
+    noted = [f"- `{r.name}`: {r.audit_summary(NOTED)}" for r in runs if r.audit_summary(NOTED)]
     md = [f"# {title}\n", markdown_table(metrics, windows)]
     if any(not w.whole for w in windows.values()):
         md.append("AFC/PID: position RMS of PID+AFC over PID over the time both runs cover; marked where that is "
@@ -152,7 +153,11 @@ def write_report(runs: Sequence[RunData], out: Path, title: str = "rrr3 results"
     if notes:
         md += ["\nRuns stopped early:\n", *notes, ""]
     if audits:
-        md += ["\nRecorded messages set aside or missing (per topic; `rrr3_bringup.analysis`):\n", *audits, ""]
+        md += ["\nRecorded messages refused, or values lacking (per topic and reason; `rrr3_bringup.analysis`):\n",
+               *audits, ""]
+    if noted:
+        md += ["\nNoted while reading the recordings (setpoints held, resends, messages beyond the window):\n",
+               *noted, ""]
     md += ["\n## Figures\n", *[f"![{p.stem}]({p.name})" for p in figures]]
     (out / "metrics.md").write_text("\n".join(md) + "\n")
     (out / "metrics.csv").write_text(csv_table(metrics, windows))

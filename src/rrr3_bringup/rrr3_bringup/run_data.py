@@ -12,9 +12,12 @@ from dataclasses import dataclass, field, fields, replace
 
 import numpy as np
 
-# Why a recorded run lacks a message (RunData.audit): set aside as the loop would have refused it, or noted.
+# RunData.audit's reasons: messages refused as the loop would refuse them; values lacking (no message for a
+# sample, not recorded, topic absent); and what is only noted (a setpoint held from the sample before, a
+# resend collapsed, a message beyond the analysed window or for a sample the plant did not record).
 REJECTED = ("wrong_names", "wrong_size", "non_finite", "no_point", "off_grid", "before_start", "conflicting")
-NOTED = ("missing", "not_recorded", "absent", "held", "resent", "outside_window", "unmatched")
+LACKING = ("missing", "not_recorded", "absent")
+NOTED = ("held", "resent", "outside_window", "unmatched")
 
 RUN_FIELDS = (
     "t", "q_des", "qd_des", "q", "qd", "effort", "acceleration", "pose_des", "pose",
@@ -57,11 +60,11 @@ class RunData:
     def arrays(self) -> dict[str, np.ndarray]:
         return {f.name: getattr(self, f.name) for f in fields(self) if f.name in RUN_FIELDS}
 
-    def audit_summary(self) -> str:
-        """What analysis set aside or found missing, per topic ('' if nothing): refusals first."""
+    def audit_summary(self, reasons: tuple[str, ...] = REJECTED + LACKING) -> str:
+        """Counts of `reasons` per topic on one line ('' if none): by default what was refused or lacks."""
         parts = []
         for topic, counts in sorted(self.audit.items()):
-            items = [f"{k} {counts[k]}" for k in (*REJECTED, *NOTED) if counts.get(k)]
+            items = [f"{k} {counts[k]}" for k in reasons if counts.get(k)]
             if items:
                 parts.append(f"{topic}: {', '.join(items)}")
         return "; ".join(parts)
