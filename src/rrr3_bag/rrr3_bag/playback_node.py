@@ -2,7 +2,7 @@
 
 ``ros2 run rrr3_bag playback_node --ros-args -p input:=run.mcap [-p rate:=2.0]``
 
-Parameters (:data:`PLAYER_PARAMS`, with ranges; an unknown one or a bad value exits 2 naming it):
+Parameters (:class:`PlayerParams`, with ranges; an unknown one or a bad value exits 2 naming it):
 ``input`` (recording); ``rate`` (2.0 plays twice as fast); ``topics`` (names to play; empty = all);
 ``publish_clock`` (publish ``/clock`` with the recorded log time of each
 message, for nodes with use_sim_time; refused if the recording has its own ``/clock`` among the
@@ -32,27 +32,32 @@ from rclpy.publisher import Publisher
 from rclpy.qos import DurabilityPolicy, QoSProfile, ReliabilityPolicy
 from rosgraph_msgs.msg import Clock as ClockMsg
 from rrr3_ros.node_main import EXIT_CALLBACK_ERROR, RunnableNode, run_node
-from rrr3_ros.param_spec import ParamSpec
+from rrr3_ros.param_spec import ParamGroup, param
 from rrr3_ros.params import declare_params
 from rrr3_ros.qos import clock_qos, data_qos
 
 from rrr3_bag.mcap_bag import OfferedQos, RawMessage, open_recording
-from rrr3_bag.recorder_node import StringList, message_class
+from rrr3_bag.recorder_node import message_class, string_list
 
 TICK_S = 0.001
 QUEUE_DEPTH = 1000
 ACK_TIMEOUT_S = 5.0
 
-PLAYER_PARAMS = (
-    ParamSpec("input", "", "recording to play (*.mcap)"),
-    ParamSpec("rate", 1.0, "playback speed factor", min=0.001, max=1000.0),
-    StringList("topics", [], "topics to play; empty: all"),
-    ParamSpec("publish_clock", False, "publish /clock with the recorded log times"),
-    ParamSpec("wait_for_subscribers", 0, "start once every played topic has this many subscribers",
-              min=0, max=1000),
-    ParamSpec("start_timeout_s", 30.0, "give up waiting for subscribers after this long [s]", min=0.1, max=3600.0),
-    ParamSpec("queue_depth", QUEUE_DEPTH, "publisher queue depth", min=1, max=1_000_000),
-)
+
+
+@dataclass(frozen=True)
+class PlayerParams(ParamGroup):
+    """The player's parameters (ranges; see the module docstring)."""
+
+    input: str = param("", "recording to play (*.mcap)")
+    rate: float = param(1.0, "playback speed factor", min=0.001, max=1000.0)
+    topics: tuple[str, ...] = string_list("topics to play; empty: all")
+    publish_clock: bool = param(False, "publish /clock with the recorded log times")
+    wait_for_subscribers: int = param(0, "start once every played topic has this many subscribers", min=0,
+                                      max=1000)
+    start_timeout_s: float = param(30.0, "give up waiting for subscribers after this long [s]", min=0.1,
+                                   max=3600.0)
+    queue_depth: int = param(QUEUE_DEPTH, "publisher queue depth", min=1, max=1_000_000)
 
 
 def publisher_qos(offers: list[OfferedQos], depth: int) -> QoSProfile:
@@ -68,25 +73,12 @@ def publisher_qos(offers: list[OfferedQos], depth: int) -> QoSProfile:
     return qos
 
 
-@dataclass(frozen=True)
-class PlayerConfig:
-    """The validated parameters, typed (field names are the parameter names)."""
-
-    input: str
-    rate: float
-    topics: list[str]
-    publish_clock: bool
-    wait_for_subscribers: int
-    start_timeout_s: float
-    queue_depth: int
-
-
 class PlayerNode(RunnableNode):
     """The player; ``kwargs`` are rclpy's Node options (e.g. ``parameter_overrides``) for use in-process."""
 
     def __init__(self, node_name: str = "player", **kwargs: Any) -> None:
         super().__init__(node_name, **kwargs)
-        c = PlayerConfig(**declare_params(self, PLAYER_PARAMS))
+        c = declare_params(self, PlayerParams)
         path, topics, depth = c.input, c.topics, c.queue_depth
         self._rate, self._publish_clock = c.rate, c.publish_clock
         self._wait_for, self._start_timeout_s = c.wait_for_subscribers, c.start_timeout_s

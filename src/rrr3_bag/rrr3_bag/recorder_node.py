@@ -2,7 +2,7 @@
 
 ``ros2 run rrr3_bag recorder_node --ros-args -p output:=run.mcap [-p topics:="[...]"]``
 
-Parameters (:data:`RECORDER_PARAMS`, with ranges; an unknown one or a bad value exits 2 naming it):
+Parameters (:class:`RecorderParams`, with ranges; an unknown one or a bad value exits 2 naming it):
 ``output`` (path ending in .mcap in an existing folder; must not exist unless ``overwrite``);
 ``topics`` (names to record; empty = every non-hidden topic, the graph re-checked every
 ``discovery_period_s``); ``flush_period_s`` and ``chunk_size`` (the flush bound below);
@@ -41,7 +41,7 @@ from __future__ import annotations
 import importlib
 import sys
 import time
-from dataclasses import dataclass
+from dataclasses import dataclass, field
 from pathlib import Path
 from typing import Any
 
@@ -51,7 +51,7 @@ from rclpy.qos import QoSProfile
 from rclpy.subscription import Subscription
 from rclpy.topic_or_service_is_hidden import topic_or_service_is_hidden
 from rrr3_ros.node_main import EXIT_CALLBACK_ERROR, RunnableNode, run_node
-from rrr3_ros.param_spec import ParamSpec
+from rrr3_ros.param_spec import ParamGroup, ParamSpec, param
 from rrr3_ros.params import declare_params
 from rrr3_ros.qos import adapt_request_to_offers
 
@@ -72,27 +72,34 @@ MAX_MESSAGE_SIZE = 1 << 20  # 1 MiB: a MarkerArray of the mechanism is a few kB
 
 @dataclass(frozen=True)
 class StringList(ParamSpec):
-    """A string-array parameter whose default may be empty (ParamSpec types arrays by their elements)."""
+    """A string-array parameter whose default may be empty (ParamSpec types an array by its elements)."""
 
     @property
     def kind(self) -> str:
         return "str[]"
 
 
-RECORDER_PARAMS = (
-    ParamSpec("output", "", "recording to write (*.mcap, in an existing folder)"),
-    StringList("topics", [], "topics to record; empty: every non-hidden topic"),
-    ParamSpec("overwrite", False, "replace an existing output file"),
-    ParamSpec("flush_period_s", FLUSH_PERIOD_S, "max age of the open chunk [s]", min=0.01, max=60.0),
-    ParamSpec("chunk_size", CHUNK_SIZE, "max chunk size [bytes]", min=1, max=1 << 30),
-    ParamSpec("discovery_period_s", 0.5, "graph check while topics are missing [s]", min=0.01, max=60.0),
-    ParamSpec("drain_period_s", 0.005, "how often queued messages are taken [s]", min=0.0005, max=1.0),
-    ParamSpec("queue_depth", QUEUE_DEPTH, "keep-last history of each subscription", min=1, max=10_000_000),
-    StringList("custom_data", [], "key=value entries for the rosbag2 metadata"),
-    ParamSpec("publish_time", "source", "publish time: DDS source stamp or the log time", choices=PUBLISH_TIMES),
-    ParamSpec("max_message_size", MAX_MESSAGE_SIZE, "larger messages are counted, not recorded [bytes]",
-              min=1, max=(1 << 31) - 1),
-)
+def string_list(description: str) -> Any:
+    """A schema field of strings, empty by default (``param([])`` would make it an array of doubles)."""
+    return field(default=(), metadata={k: StringList(**vars(v)) for k, v in param([], description).metadata.items()})
+
+
+@dataclass(frozen=True)
+class RecorderParams(ParamGroup):
+    """The recorder's parameters (ranges and choices; see the module docstring)."""
+
+    output: str = param("", "recording to write (*.mcap, in an existing folder)", path="write")
+    topics: tuple[str, ...] = string_list("topics to record; empty: every non-hidden topic")
+    overwrite: bool = param(False, "replace an existing output file")
+    flush_period_s: float = param(FLUSH_PERIOD_S, "max age of the open chunk [s]", min=0.01, max=60.0)
+    chunk_size: int = param(CHUNK_SIZE, "max chunk size [bytes]", min=1, max=1 << 30)
+    discovery_period_s: float = param(0.5, "graph check while topics are missing [s]", min=0.01, max=60.0)
+    drain_period_s: float = param(0.005, "how often queued messages are taken [s]", min=0.0005, max=1.0)
+    queue_depth: int = param(QUEUE_DEPTH, "keep-last history of each subscription", min=1, max=10_000_000)
+    custom_data: tuple[str, ...] = string_list("key=value entries for the rosbag2 metadata")
+    publish_time: str = param("source", "publish time: the DDS source stamp, or the log time", choices=PUBLISH_TIMES)
+    max_message_size: int = param(MAX_MESSAGE_SIZE, "larger messages are counted, not recorded [bytes]", min=1,
+                                  max=(1 << 31) - 1)
 
 
 def offered_qos(profile: QoSProfile) -> OfferedQos:
@@ -148,31 +155,14 @@ def output_path(text: str, overwrite: bool) -> Path:
     return path
 
 
-@dataclass(frozen=True)
-class RecorderConfig:
-    """The validated parameters, typed (field names are the parameter names)."""
-
-    output: str
-    topics: list[str]
-    overwrite: bool
-    flush_period_s: float
-    chunk_size: int
-    discovery_period_s: float
-    drain_period_s: float
-    queue_depth: int
-    custom_data: list[str]
-    publish_time: str
-    max_message_size: int
-
-
 class RecorderNode(RunnableNode):
     """The recorder; ``kwargs`` are rclpy's Node options (e.g. ``parameter_overrides``) for use in-process."""
 
     def __init__(self, node_name: str = "recorder", **kwargs: Any) -> None:
         super().__init__(node_name, **kwargs)
-        c = RecorderConfig(**declare_params(self, RECORDER_PARAMS))
+        c = declare_params(self, RecorderParams)
         path = output_path(c.output, c.overwrite)
-        custom = parse_custom_data(c.custom_data)
+        custom = parse_custom_data(list(c.custom_data))
         self._depth = c.queue_depth
         self._wanted = {self.resolve_topic_name(t) for t in c.topics}
         self._subs: dict[str, Subscription] = {}

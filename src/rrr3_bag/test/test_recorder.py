@@ -72,16 +72,6 @@ def journal(path: Path) -> dict[str, list[tuple[int, int]]]:
     return out
 
 
-def stop_timed(node: NodeProcess, sig: int) -> tuple[int | None, float]:
-    t0 = time.monotonic()
-    node.send_signal(sig)
-    try:
-        status = node.wait(timeout=5.0)
-    except subprocess.TimeoutExpired:
-        status = None
-    return status, time.monotonic() - t0
-
-
 def check_values(topic: str, msg: object, k: int) -> None:
     if topic == "/joint_states":
         assert list(msg.position) == [k, k + 0.5, -k] and list(msg.name) == ["j1", "j2", "j3"]
@@ -108,7 +98,10 @@ def test_recording_is_complete_and_opens_in_standard_readers(tmp_path, env, sig,
         rec.wait_for_log(READY_TEXT)
         with publisher(tmp_path, env, "p", **pub_params) as pub:
             assert pub.wait(timeout=30.0) == 0, pub.log_tail()
-        status, elapsed = stop_timed(rec, sig)
+        t0 = time.monotonic()
+        rec.send_signal(sig)
+        status = rec.wait(timeout=5.0)  # TimeoutExpired (the test fails) if one signal does not end it
+        elapsed = time.monotonic() - t0
     assert status == 0 and elapsed < 1.0, rec.log_tail()
     published = journal(tmp_path / "p_journal.csv")
     assert all(len(v) == N for v in published.values())
