@@ -25,6 +25,7 @@
   <exec_depend>launch_ros</exec_depend>
 
   <test_depend>python3-pytest</test_depend>
+  <test_depend>python3-rosbags-pip</test_depend>
   <test_depend>rcl_interfaces</test_depend>
 
   <export>
