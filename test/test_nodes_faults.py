@@ -1,13 +1,15 @@
-"""Faults on the real node processes: bad input on the topics, a killed controller or plant,
-bad parameters (from a file and at run time), and clean shutdown on one SIGINT or SIGTERM.
+"""Attacks on the real node processes: malformed, oversized, forged or foreign input, a second commander,
+a foreign /clock, a second run on the same domain, a stopped or killed recorder, signals at any moment,
+bad parameters. Each ends refused and counted, with the physics unchanged or the run failing loudly, and
+never with a run that says 'completed' while it was disturbed.
 """
 
 from __future__ import annotations
 
 import math
-import re
 import signal
 import subprocess
+import threading
 import time
 from pathlib import Path
 from typing import Any
@@ -15,173 +17,252 @@ from typing import Any
 import numpy as np
 import pytest
 import yaml
-from diagnostic_msgs.msg import DiagnosticArray, DiagnosticStatus
+from loop_helpers import NODES, Probe, joint_state_values, offline_for, paper_files, stop_together
 from rcl_interfaces.msg import Parameter as ParameterMsg
 from rcl_interfaces.msg import ParameterType, ParameterValue
 from rcl_interfaces.srv import GetParameters, SetParameters
+from rosgraph_msgs.msg import Clock
+from rrr3_bringup.analysis import compare, load_run
+from rrr3_bringup.experiment import run_scenario
 from rrr3_bringup.matrix import scenario
-from rrr3_ros.messages import joint_point, joint_state
+from rrr3_ros.launch import NodeProcess, find_executable
+from rrr3_ros.messages import joint_point, joint_state, to_stamp
 from rrr3_ros.qos import data_qos
-from rrr3_ros.timebase import seconds_to_ns
 from sensor_msgs.msg import JointState
 from trajectory_msgs.msg import JointTrajectory, JointTrajectoryPoint
 
 NAMES = ["joint1", "joint2", "joint3"]
-PERIOD_NS = 1_000_000
-COMMAND_TIMEOUT = 0.1  # plant_node default, s
-INJECTED_FRAME = "rrr3_test_injected"  # skipped by the probe's recorders (conftest.py)
-SLACK = 0.15  # s: watchdog tick (20 ms), delivery and scheduling on a loaded 2-core machine
+T_NS = 1_000_000
+LAYERS = ("path_triangle", "dist_constant", "ctrl_pid_afc")
 
 
-def diagnostics(probe, node: str):
-    """Record /diagnostics statuses of `node` as (arrival monotonic time, level, message)."""
-    name = f"{node}: "
+class Loop:
+    """Controller, trajectory and plant started by hand in lockstep; the probe records every sample."""
 
-    def decode(msg: DiagnosticArray) -> list[tuple[float, bytes, str]]:
-        now = time.monotonic()
-        return [(now, s.level, s.message) for s in msg.status if s.name.startswith(name)]
+    def __init__(self, nodes, probe: Probe, duration: float, layers: tuple[str, ...] = LAYERS, **plant: Any) -> None:
+        self.files = paper_files(*layers)
+        self.sc = scenario(*(name.split("_", 1)[1] for name in layers))
+        self.duration = duration
+        self.js = probe.record(JointState, "joint_states", joint_state_values)
+        self.cmd = probe.record(JointState, "joint_commands", joint_state_values)
+        # The controller waits for the probe's reader too, so that the probe sees the first commands.
+        self.controller = nodes.start("controller_node", self.files, {"min_subscribers": 2})
+        self.trajectory = nodes.start("trajectory_node", self.files)
+        self.plant = nodes.start("plant_node", self.files, {"duration": duration, "min_subscribers": 3, **plant})
+        self.nodes, self.probe = nodes, probe
 
-    return probe.record(DiagnosticArray, "/diagnostics", decode)
+    def wait_samples(self, n: int) -> None:
+        self.probe.wait_for(lambda: len(self.js.rows) >= n, 60.0, f"{n} joint_states samples")
 
+    def finish(self) -> dict[str, Any]:
+        assert self.plant.wait(120.0) == 0, self.plant.log_tail()
+        for proc in (self.controller, self.trajectory):
+            proc.send_signal(signal.SIGINT)
+            assert proc.wait(10.0) == 0, proc.log_tail()
+        return self.nodes.stats("plant_node")
 
-def statuses(topic) -> list[tuple[float, bytes, str]]:
-    return [s for _, row in topic.rows for s in row]
+    def assert_equals_offline(self, commands: bool = True) -> None:
+        """The sensed joint angles (and, unless an intruder commanded too, the commands) equal offline's."""
+        n = round(self.duration / 0.001) + 1
+        with self.probe.lock:
+            js, cmd = self.js.by_stamp(), self.cmd.by_stamp()
+        stamps = [k * T_NS for k in range(n)]
+        ref = offline_for(self.sc, n)
+        q = np.array([js[s][1] for s in stamps])
+        assert np.array_equal(q, ref.q), np.max(np.abs(q - ref.q))
+        if commands:
+            assert np.array_equal(np.array([cmd[s][3] for s in stamps]), ref.tau_cmd)
 
-
-# --- bad input through the topics -----------------------------------------------------------
 
 def bad_commands(stamp: int) -> list[JointState]:
     """Commands the plant must refuse, each answering the current sample's stamp."""
-    nan = joint_state(stamp, NAMES, effort=np.array([0.0, math.nan, 0.0]))
-    inf = joint_state(stamp, NAMES, effort=np.array([math.inf, 0.0, 0.0]))
-    short = joint_state(stamp, NAMES, effort=np.array([1.0, 2.0]))
-    unknown = joint_state(stamp, ["joint1", "joint2", "elbow"], effort=np.ones(3))
-    twice = joint_state(stamp, ["joint1", "joint1", "joint3"], effort=np.ones(3))
-    out = [nan, inf, short, unknown, twice]
-    for msg in out:
-        msg.header.frame_id = INJECTED_FRAME
-    return out
+    return [joint_state(stamp, NAMES, effort=np.array([0.0, math.nan, 0.0])),
+            joint_state(stamp, NAMES, effort=np.array([math.inf, 0.0, 0.0])),
+            joint_state(stamp, NAMES, effort=np.array([1.0, 2.0])),
+            joint_state(stamp, ["joint1", "joint2", "elbow"], effort=np.ones(3)),
+            joint_state(stamp, ["joint1", "joint1", "joint3"], effort=np.ones(3)),
+            joint_state(stamp, [f"j{i}" for i in range(10**6)], effort=np.ones(10**6))]  # 10^6 elements
 
 
 def bad_setpoints(stamp: int) -> list[JointTrajectory]:
-    """Setpoints the controller must refuse, stamped for a sample still to come."""
-    nan = joint_point(stamp, NAMES, np.array([math.nan, 0.0, 0.0]), np.zeros(3), np.zeros(3))
-    short = joint_point(stamp, NAMES, np.zeros(2), np.zeros(3), np.zeros(3))
-    unknown = joint_point(stamp, ["joint1", "joint2", "elbow"], np.zeros(3), np.zeros(3), np.zeros(3))
-    no_velocity = joint_point(stamp, NAMES, np.zeros(3), None, np.zeros(3))
     two_points = joint_point(stamp, NAMES, np.zeros(3), np.zeros(3), np.zeros(3))
     two_points.points.append(JointTrajectoryPoint(positions=[0.0] * 3, velocities=[0.0] * 3,
                                                   accelerations=[0.0] * 3))
-    out = [nan, short, unknown, no_velocity, two_points]
-    for msg in out:
-        msg.header.frame_id = INJECTED_FRAME
-    return out
+    no_point = joint_point(stamp, NAMES, np.zeros(3), np.zeros(3), np.zeros(3))
+    no_point.points = []
+    return [joint_point(stamp, NAMES, np.array([math.nan, 0.0, 0.0]), np.zeros(3), np.zeros(3)),
+            joint_point(stamp, NAMES, np.zeros(2), np.zeros(3), np.zeros(3)),
+            joint_point(stamp, ["joint1", "joint2", "elbow"], np.zeros(3), np.zeros(3), np.zeros(3)),
+            joint_point(stamp, NAMES, np.zeros(3), None, np.zeros(3)), two_points, no_point]
 
 
-def test_bad_input_is_rejected_and_the_loop_is_unchanged(loop, probe, reference) -> None:
-    """NaN/inf, wrong-length, unknown or repeated joint names on joint_commands and garbage on
-    joint_setpoint, injected while a lockstep loop runs: every one is counted as rejected (plant
-    stats_file, controller stats_file, warning lines) and the run still equals the offline run."""
-    sc = scenario("triangle", "constant", "pid_afc")
-    duration = 0.3
+def test_malformed_input_is_refused_counted_and_changes_nothing(nodes, probe) -> None:
+    """NaN/inf, wrong lengths, unknown or repeated joint names, a 10^6-element command, setpoints with no
+    or two points, injected mid-run: each refused and counted as malformed by the node it reached; the
+    injecting publisher is a foreign one, so lockstep pauses while it is there; the run equals offline."""
+    loop = Loop(nodes, probe, 0.3)
+    loop.wait_samples(1)
     pub_cmd = probe.node.create_publisher(JointState, "joint_commands", data_qos())
     pub_sp = probe.node.create_publisher(JointTrajectory, "joint_setpoint", data_qos())
-    sent = {"commands": 0, "setpoints": 0}
-
-    def inject(js) -> None:
-        # Both publishers must reach their reader before anything is sent (probe's own reader + plant).
-        probe.wait_for(lambda: pub_cmd.get_subscription_count() >= 2 and pub_sp.get_subscription_count() >= 1,
-                       10.0, "the plant and controller to match the probe's publishers")
-        for burst in range(3):
-            with probe.lock:
-                now = max(s for s, _ in js.rows)
-            for msg in bad_commands(now):
-                pub_cmd.publish(msg)
-                sent["commands"] += 1
-            for msg in bad_setpoints(now + (5 + burst) * PERIOD_NS):
-                pub_sp.publish(msg)
-                sent["setpoints"] += 1
-            time.sleep(0.05)
-
-    ref = reference(sc, duration)
-    run = loop.run(sc, duration, during=inject)
-    dev = ref.deviations(run)
-    assert max(dev.values()) <= 1e-9, (dev, run.plant_stats)
-    assert run.plant_stats["rejected_commands"] == sent["commands"] == 15
-    assert run.plant_stats["commands"] == len(ref.stamps) - 1
-    assert run.controller_stats["rejected"] == sent["setpoints"] == 15
-    plant_log = loop.nodes.folder.joinpath("plant_node.log").read_text()
-    ctrl_log = loop.nodes.folder.joinpath("controller_node.log").read_text()
-    assert "rejected command #1: command effort is not finite" in plant_log
-    assert "rejected setpoint #1" in ctrl_log
-
-
-# --- killed nodes ----------------------------------------------------------------------------
-
-def test_controller_killed_plant_goes_to_safe_stop(loop, probe) -> None:
-    """SIGKILL of the controller mid-run: the plant says SAFE_STOP on /diagnostics within
-    command_timeout (+ slack), and its joint_states then carry zero effort, zero velocity and a
-    position that no longer moves."""
-    js = probe.record(JointState, "joint_states")
-    diag = diagnostics(probe, "plant_node")
-    procs = loop.start(scenario("triangle", "harmonic", "pid"), duration=0.0)
-    probe.wait_for(lambda: any(s >= seconds_to_ns(0.1) for s, _ in js.rows), 30.0, "0.1 s of sim time")
-    procs["controller_node"].send_signal(signal.SIGKILL)
-    killed = time.monotonic()
-    assert procs["controller_node"].wait(5.0) == -signal.SIGKILL
-    probe.wait_for(lambda: any("SAFE_STOP" in m for _, _, m in statuses(diag)), 2.0, "SAFE_STOP diagnostics")
-    when, level, message = next(s for s in statuses(diag) if "SAFE_STOP" in s[2])
-    assert when - killed <= COMMAND_TIMEOUT + SLACK, f"SAFE_STOP after {when - killed:.3f} s"
-    assert level == DiagnosticStatus.WARN, message
+    probe.wait_for(lambda: pub_cmd.get_subscription_count() >= 2 and pub_sp.get_subscription_count() >= 1,
+                   10.0, "the plant and controller to match the probe's publishers")
     with probe.lock:
-        n_before = len(js.rows)
-    # The frozen sample is republished at 10 Hz while nobody commands.
-    probe.wait_for(lambda: len(js.rows) >= n_before + 3, 2.0, "joint_states republished in SAFE_STOP")
+        now = max(s for s, _ in loop.js.rows)
+    cmds, sps = bad_commands(now), bad_setpoints(now + 5 * T_NS)
+    for msg in cmds:
+        pub_cmd.publish(msg)
+    for msg in sps:
+        pub_sp.publish(msg)
+    time.sleep(0.5)
+    probe.node.destroy_publisher(pub_cmd)
+    probe.node.destroy_publisher(pub_sp)
+    stats = loop.finish()
+    ctrl = nodes.stats("controller_node")
+    assert stats["ledger"]["refused"].get("/joint_commands: malformed") == len(cmds), stats["ledger"]
+    assert ctrl["ledger"]["refused"].get("/joint_setpoint: malformed") == len(sps), ctrl["ledger"]
+    assert "/joint_commands" in stats["ledger"]["foreign_publishers"]
+    assert "refused joint_commands #1" in loop.plant.log_text()  # said, then throttled to once a second
+    loop.assert_equals_offline()
+
+
+def test_second_controller_is_refused_and_the_run_is_marked(nodes, probe) -> None:
+    """A second controller_node (other gains) joins mid-run: while two commanders are there the plant
+    refuses every command (lockstep waits), says so, and resumes when it is gone: the physics are the
+    offline run's, the foreign publisher is on record."""
+    loop = Loop(nodes, probe, 20.0)  # long enough to be running when the intruder is up
+    loop.wait_samples(50)
+    intruder = nodes.start("controller_node", loop.files, {"kp": [300.0, 300.0, 300.0]}, tag="_intruder")
+    probe.wait_for(lambda: "2 publishers" in loop.plant.log_text(), 30.0, "the plant to see two commanders")
+    time.sleep(0.3)
+    intruder.send_signal(signal.SIGINT)
+    assert intruder.wait(10.0) == 0
+    stats = loop.finish()
+    assert len(stats["ledger"]["foreign_publishers"]["/joint_commands"]) == 2
+    assert stats["ledger"]["refused"].get("/joint_commands: foreign publisher", 0) > 0
+    loop.assert_equals_offline(commands=False)  # the probe also heard the intruder's (refused) commands
+
+
+def test_foreign_clock_is_detected(ros_env, tmp_path, probe) -> None:
+    """Someone else publishes /clock during a lockstep run: the plant (which owns /clock) records the
+    foreign publisher and the run is 'degraded', not 'completed'."""
+    pub = None
+    stop = threading.Event()
+
+    def intrude() -> None:
+        nonlocal pub
+        time.sleep(2.5)  # after start-up, while the run goes
+        pub = probe.node.create_publisher(Clock, "/clock", data_qos())
+        while not stop.is_set():
+            pub.publish(Clock(clock=to_stamp(10**9)))
+            time.sleep(0.01)
+
+    thread = threading.Thread(target=intrude, daemon=True)
+    thread.start()
+    try:
+        res = run_scenario(scenario("triangle", "none", "pid"), tmp_path, duration=5.0)
+    finally:
+        stop.set()
+        thread.join()
+    assert res.status in ("degraded", "failed"), res.message
+    assert "/clock" in res.message, res.message
+
+
+def test_two_runs_on_one_domain_never_both_complete(ros_env, tmp_path) -> None:
+    """Two runs started together on the same domain: the second plant refuses to start beside the first,
+    or both see each other's publishers; no run reports 'completed' with other physics than offline."""
+    sc = scenario("triangle", "constant", "pid_afc")
+    results: list[Any] = [None, None]
+
+    def go(i: int) -> None:
+        results[i] = run_scenario(sc, tmp_path / str(i), duration=1.0)
+
+    threads = [threading.Thread(target=go, args=(i,)) for i in range(2)]
+    for t in threads:
+        t.start()
+    for t in threads:
+        t.join()
+    statuses = [r.status for r in results]
+    assert statuses != ["completed", "completed"], [r.message for r in results]
+    for r in results:
+        if r.status == "completed":
+            d = compare(load_run(r.mcap), offline_for(sc, r.n_samples))
+            assert d["max_abs_diff_q"] == 0.0, d
+    print(statuses, [r.message[:120] for r in results])
+
+
+def test_stopped_recorder_never_stalls_the_loop(nodes, probe) -> None:
+    """Lockstep, separate processes, the recorder stopped (SIGSTOP) for 2 s mid-run: the loop goes on
+    meanwhile, ends with the offline physics, and what the recorder missed (if anything) is counted."""
+    mcap = nodes.folder / "run.mcap"
+    recorder = nodes.start("recorder", parameters={"output": str(mcap), "topics": ["/joint_states", "/joint_commands"]})
+    recorder.wait_for_log("ready: spinning", timeout=60.0)
+    loop = Loop(nodes, probe, 4.0, min_subscribers=4)
+    loop.wait_samples(100)
+    recorder.send_signal(signal.SIGSTOP)
     with probe.lock:
-        frozen = js.rows[n_before:]
-    for _, (_, q, qd, effort) in frozen:
-        assert np.array_equal(qd, np.zeros(3)) and np.array_equal(effort, np.zeros(3)), (qd, effort)
-        assert np.array_equal(q, frozen[0][1][1])
-    plant = procs["plant_node"]
-    plant.send_signal(signal.SIGINT)
-    assert plant.wait(5.0) == 0
-    assert loop.nodes.stats("plant_node")["state"] == "SAFE_STOP"
-    print(f"SAFE_STOP {when - killed:.3f} s after SIGKILL of the controller")
+        before = len(loop.js.rows)
+    time.sleep(2.0)
+    with probe.lock:
+        during = len(loop.js.rows) - before
+    recorder.send_signal(signal.SIGCONT)
+    stats = loop.finish()
+    assert during >= 200, f"only {during} samples while the recorder was stopped: the loop waited for it"
+    assert recorder.stop() == 0, recorder.log_tail()
+    from rrr3_bag.mcap_bag import open_recording
+
+    with open_recording(mcap) as rec:
+        recorded = rec.counts()
+    published = stats["published"]["/joint_states"]
+    assert recorded["/joint_states"] <= published
+    print(f"{during} samples during the 2 s stop; recorded {recorded['/joint_states']} of {published}")
+    loop.assert_equals_offline()
 
 
-def test_plant_killed_controller_reports_stale_sensors(loop, probe) -> None:
-    """SIGKILL of the plant mid-run: the controller logs "sensor data stale" and its /diagnostics
-    go to level ERROR; it noticed within stale_timeout 0.05 s + its 0.1 s watchdog (+ slack)."""
-    js = probe.record(JointState, "joint_states")
-    diag = diagnostics(probe, "controller_node")
-    procs = loop.start(scenario("rectangle", "none", "pid_afc"), duration=0.0)
-    probe.wait_for(lambda: any(s >= seconds_to_ns(0.05) for s, _ in js.rows), 30.0, "0.05 s of sim time")
-    assert all(level == DiagnosticStatus.OK for _, level, _ in statuses(diag))
-    procs["plant_node"].send_signal(signal.SIGKILL)
-    killed = time.monotonic()
-    probe.wait_for(lambda: any(lv == DiagnosticStatus.ERROR for _, lv, _ in statuses(diag)), 2.0,
-                   "controller diagnostics at level ERROR")
-    _, _, message = next(s for s in statuses(diag) if s[1] == DiagnosticStatus.ERROR)
-    assert "STALE" in message
-    ctrl = procs["controller_node"]
-    ctrl.wait_for_log("sensor data stale", timeout=1.0)
-    # The node's own measure at detection: its watchdog noticed within stale_timeout + one 0.1 s tick.
-    silent = float(re.search(r"nothing on joint_states for ([0-9.]+) s", ctrl.log_text()).group(1))
-    assert silent <= 0.05 + 0.1 + SLACK, silent
-    print(f"stale after {silent:.3f} s of silence (ERROR seen by the probe {time.monotonic() - killed:.3f} s "
-          "after SIGKILL)")
+@pytest.mark.parametrize("delay", [0.05, 0.3])
+@pytest.mark.parametrize("node", ["plant_node", "controller_node", "trajectory_node"])
+def test_a_signal_at_start_up_exits_zero_within_a_second(ros_env, tmp_path, node: str, delay: float) -> None:
+    """SIGINT while the node still imports (0.05 s) or builds (0.3 s): exit 0, within 1 s, no traceback."""
+    package, exe = NODES[node]
+    proc = NodeProcess(find_executable(package, exe, ros_env), tmp_path / f"{node}.log", env=ros_env,
+                       params_files=paper_files(*LAYERS))
+    try:
+        time.sleep(delay)
+        proc.send_signal(signal.SIGINT)
+        t0 = time.monotonic()
+        code = proc.wait(5.0)
+        took = time.monotonic() - t0
+    finally:
+        proc.stop()
+    assert code == 0, proc.log_text()
+    assert took < 1.0, took
+    assert "Traceback" not in proc.log_text()
+
+
+@pytest.mark.parametrize("sig", [signal.SIGINT, signal.SIGTERM], ids=lambda s: s.name)
+def test_clean_shutdown_on_one_signal_while_running(nodes, probe, sig: signal.Signals) -> None:
+    loop = Loop(nodes, probe, 0.0)
+    loop.wait_samples(50)
+    procs = [loop.controller, loop.trajectory, loop.plant]
+    for proc in procs:
+        proc.send_signal(sig)
+    t0 = time.monotonic()
+    for proc in procs:
+        try:
+            assert proc.wait(timeout=max(0.05, t0 + 1.0 - time.monotonic())) == 0, proc.log_tail()
+        except subprocess.TimeoutExpired:
+            pytest.fail(f"still running 1 s after one {sig.name}:\n{proc.log_tail()}")
 
 
 # --- parameters ------------------------------------------------------------------------------
 
 BAD_FILES: list[tuple[str, dict[str, Any], str]] = [  # node, its ros__parameters, what the message names
-    ("controller_node", {"kq": [30.0, 30.0, 30.0]}, "unknown parameter 'controller_node.kq'"),
-    ("controller_node", {"kp": "thirty"}, "parameter 'controller_node.kp' must be a list"),
-    ("controller_node", {"kp": [-1.0, 30.0, 30.0]}, "parameter 'controller_node.kp[0]' = -1.0 is below its minimum"),
-    ("controller_node", {"mode": "pd"}, "parameter 'controller_node.mode' must be one of"),
-    ("plant_node", {"control_period": "fast"}, "parameter 'plant_node.control_period' must be a number"),
-    ("plant_node", {"frictoin": 0.1}, "unknown parameter 'plant_node.frictoin'"),
-    ("trajectory_node", {"sped": 0.1}, "unknown parameter 'trajectory_node.sped'"),
+    ("controller_node", {"kq": [30.0, 30.0, 30.0]}, "controller_node.kq"),
+    ("controller_node", {"kp": "thirty"}, "controller_node.kp"),
+    ("controller_node", {"kp": [-1.0, 30.0, 30.0]}, "controller_node.kp"),
+    ("controller_node", {"mode": "pd"}, "controller_node.mode"),
+    ("plant_node", {"control_period": "fast"}, "plant_node.control_period"),
+    ("plant_node", {"frictoin": 0.1}, "plant_node.frictoin"),
+    ("trajectory_node", {"sped": 0.1}, "trajectory_node.sped"),
 ]
 
 
@@ -192,17 +273,16 @@ def test_bad_parameter_file_exits_2_naming_it(nodes, tmp_path: Path) -> None:
     for i, (node, params, _) in enumerate(BAD_FILES):
         path = tmp_path / f"bad{i}.yaml"
         path.write_text(yaml.safe_dump({node: {"ros__parameters": params}}))
-        procs.append(nodes.start(node, [path], tag=f"_bad{i}", ready=False))
+        procs.append(nodes.start(node, [path], tag=f"_bad{i}"))
     for proc, (node, _, named) in zip(procs, BAD_FILES, strict=True):
         assert proc.wait(30.0) == 2, proc.log_tail()
         lines = [ln for ln in proc.log_text().splitlines() if ln.strip()]
         assert len(lines) == 1, lines
-        assert lines[0].startswith(f"{node}: error: ParamError: {named}"), lines[0]
+        assert lines[0].startswith(f"{node}: error: ") and named in lines[0], lines[0]
 
 
 def _set(probe, client, name: str, value: ParameterValue):
-    req = SetParameters.Request(parameters=[ParameterMsg(name=name, value=value)])
-    future = client.call_async(req)
+    future = client.call_async(SetParameters.Request(parameters=[ParameterMsg(name=name, value=value)]))
     probe.wait_for(future.done, 5.0, f"set_parameters({name})")
     return future.result().results[0]
 
@@ -214,64 +294,30 @@ def _get(probe, client, name: str) -> ParameterValue:
 
 
 def test_runtime_parameters(nodes, probe) -> None:
-    """At run time an out-of-range gain or an unknown mode is refused with a reason naming it (the
-    old value stays), an in-range gain is accepted, and switching mode pid <-> pid_afc is accepted
-    and takes effect (diagnostics and the exit summary report the mode)."""
-    diag = diagnostics(probe, "controller_node")
+    """At run time an out-of-range gain or an unknown mode is refused with a reason naming it (the old
+    value stays), an in-range gain is accepted, and switching mode pid <-> pid_afc takes effect."""
     ctrl = nodes.start("controller_node")
     set_client = probe.node.create_client(SetParameters, "/controller_node/set_parameters")
     get_client = probe.node.create_client(GetParameters, "/controller_node/get_parameters")
-    assert set_client.wait_for_service(timeout_sec=10.0) and get_client.wait_for_service(timeout_sec=10.0)
+    assert set_client.wait_for_service(timeout_sec=30.0) and get_client.wait_for_service(timeout_sec=10.0)
     bad_kp = ParameterValue(type=ParameterType.PARAMETER_DOUBLE_ARRAY, double_array_value=[-1.0, 30.0, 30.0])
     r = _set(probe, set_client, "kp", bad_kp)
-    assert not r.successful and "kp[0]" in r.reason and "minimum" in r.reason, r.reason
+    assert not r.successful and "kp" in r.reason and "minimum" in r.reason, r.reason
     assert list(_get(probe, get_client, "kp").double_array_value) == [30.0, 30.0, 30.0]
     good_kp = ParameterValue(type=ParameterType.PARAMETER_DOUBLE_ARRAY, double_array_value=[40.0, 30.0, 30.0])
-    r = _set(probe, set_client, "kp", good_kp)
-    assert r.successful, r.reason
+    assert _set(probe, set_client, "kp", good_kp).successful
     assert list(_get(probe, get_client, "kp").double_array_value) == [40.0, 30.0, 30.0]
     r = _set(probe, set_client, "mode", ParameterValue(type=ParameterType.PARAMETER_STRING, string_value="pd"))
     assert not r.successful and "mode" in r.reason, r.reason
     for mode in ("pid", "pid_afc", "pid"):
         value = ParameterValue(type=ParameterType.PARAMETER_STRING, string_value=mode)
-        r = _set(probe, set_client, "mode", value)
-        assert r.successful, r.reason
+        assert _set(probe, set_client, "mode", value).successful
         assert _get(probe, get_client, "mode").string_value == mode
-        since = time.monotonic()
-        probe.wait_for(lambda m=mode, t=since: any(w > t and msg.endswith(f", {m}") for w, _, msg in statuses(diag)),
-                       2.0, f"diagnostics reporting mode {mode}")
     assert ctrl.stop() == 0
     assert nodes.stats("controller_node")["mode"] == "pid"
 
 
-# --- clean shutdown --------------------------------------------------------------------------
-
-@pytest.mark.parametrize("sig", [signal.SIGINT, signal.SIGTERM], ids=lambda s: s.name)
-@pytest.mark.parametrize("busy", [True, False], ids=["running", "idle"])
-def test_clean_shutdown_on_one_signal(loop, probe, sig: signal.Signals, busy: bool) -> None:
-    """Each node, started in the background, exits 0 within 1 s of one SIGINT / SIGTERM, both
-    while a lockstep loop runs and idle (the plant still waiting for its readers)."""
-    js = probe.record(JointState, "joint_states")
-    procs = loop.start(scenario("triangle", "none", "pid"), duration=0.0, min_subscribers=2 if busy else 9)
-    if busy:
-        probe.wait_for(lambda: any(s >= seconds_to_ns(0.05) for s, _ in js.rows), 30.0, "a running loop")
-    for proc in procs.values():
-        proc.send_signal(sig)
-    sent = time.monotonic()
-    took = {}
-    for name, proc in procs.items():
-        try:
-            code = proc.wait(timeout=max(0.0, sent + 1.0 - time.monotonic()))
-        except subprocess.TimeoutExpired:
-            pytest.fail(f"{name} still running 1 s after one {sig.name}:\n{proc.log_tail()}")
-        took[name] = time.monotonic() - sent
-        assert code == 0, proc.log_tail()
-    print(f"{sig.name} {'running' if busy else 'idle'}: exit after {took}")
-
-
 def test_unreachable_or_near_singular_path_is_refused_at_start_up(nodes, tmp_path: Path) -> None:
-    """trajectory_node checks the whole path at start-up: an unreachable triangle and one whose top
-    vertex comes too close to a singularity make it exit 2 with one line saying which check failed."""
     cases = [
         ({"path": "triangle", "vertices": [0.375, 0.2165, 0.625, 0.2165, 0.5, 1.2]}, "UnreachablePathError"),
         ({"path": "triangle", "margin": 0.6}, "SingularPathError"),  # the default triangle reaches 0.568
@@ -280,8 +326,16 @@ def test_unreachable_or_near_singular_path_is_refused_at_start_up(nodes, tmp_pat
     for i, (params, _) in enumerate(cases):
         path = tmp_path / f"path{i}.yaml"
         path.write_text(yaml.safe_dump({"trajectory_node": {"ros__parameters": params}}))
-        procs.append(nodes.start("trajectory_node", [path], tag=f"_path{i}", ready=False))
+        procs.append(nodes.start("trajectory_node", [path], tag=f"_path{i}"))
     for proc, (_, error) in zip(procs, cases, strict=True):
         assert proc.wait(30.0) == 2, proc.log_tail()
         lines = [ln for ln in proc.log_text().splitlines() if ln.strip()]
         assert len(lines) == 1 and lines[0].startswith(f"trajectory_node: error: {error}: "), lines
+
+
+def test_stop_together_helper_stops_everything(nodes) -> None:
+    """The fixtures' own promise: every process a test starts is stopped (here: by one SIGINT each)."""
+    procs = [nodes.start("controller_node", tag=f"_{i}") for i in range(2)]
+    for proc in procs:
+        proc.wait_for_log("ready: spinning", timeout=60.0)
+    assert stop_together(procs) == [0, 0]

@@ -65,7 +65,8 @@ class ManualRun:
         self.files = paper_files(*layers)
         self.js = probe.record(JointState, "joint_states", joint_state_values)
         self.cmd = probe.record(JointState, "joint_commands", joint_state_values)
-        self.controller = nodes.start("controller_node", self.files)
+        # The controller waits for the probe's reader too, so that the probe sees the first commands.
+        self.controller = nodes.start("controller_node", self.files, {"min_subscribers": 2})
         self.trajectory = nodes.start("trajectory_node", self.files)
         self.plant = nodes.start("plant_node", self.files,
                                  {"duration": duration, "min_subscribers": 3, **plant})

@@ -1,61 +1,121 @@
-"""Realtime mode on the real node processes: wall-clock timers at 1 kHz close the loop for ~2 s and
-the controller reports its loop timing, as a hardware loop would."""
+"""Realtime runs: the plant keeps the clock, every tick is accounted for, degradation is reported.
+
+No wall-time thresholds: a loaded CI machine may make a realtime run miss its deadlines, so the tests
+check what must hold whatever the load: every closed period is either fresh (the command answering its
+sample came in time) or stale (the previous command held), the recording shows exactly that, a run that
+says 'completed' did hold its rate, an overloaded plant says so on /diagnostics, a stopped controller
+leads to SAFE_STOP and the loop resumes when it comes back.
+"""
 
 from __future__ import annotations
 
-import statistics
+import signal
+import time
 
-from diagnostic_msgs.msg import DiagnosticArray
+import numpy as np
+import pytest
+from diagnostic_msgs.msg import DiagnosticStatus
+from loop_helpers import paper_files
+from rrr3_bag.mcap_bag import open_recording
+from rrr3_bringup.analysis import load_run
+from rrr3_bringup.experiment import REALTIME_MIN_FRESH, run_scenario
 from rrr3_bringup.matrix import scenario
-
-PERIOD = 0.001  # s, the paper scenarios' control period
-RUN_S = 2.0  # s; the plant counts its own ticks, so this is also about 2 s of wall time
-TIMING_KEYS = ("ticks", "period_mean_s", "period_p50_s", "period_p99_s", "period_max_s", "missed_deadlines",
-               "compute_mean_s", "compute_max_s", "latency_p50_s", "latency_p99_s", "latency_max_s")
+from sensor_msgs.msg import JointState
 
 
-def test_realtime_loop_reports_its_timing(nodes, probe) -> None:
-    """timing_mode realtime on all three nodes (use_sim_time false): the loop closes at 1 kHz for
-    ~2 s; the controller's /diagnostics and its stats_file report achieved period, latency and
-    missed deadlines, and the median period is near 1 ms."""
-    windows: list[dict[str, str]] = []
+def _accounting(res) -> None:
+    """Every period is fresh or stale, and the recording's applied torques say which."""
+    plant = res.nodes["plant_node"]
+    assert plant["state"] == "DONE"
+    fresh, stale = plant["fresh_commands"], plant["stale_ticks"]
+    assert fresh + stale == res.n_samples  # each of the n periods closed once
+    assert plant["commands"] >= fresh
+    run = load_run(res.mcap, res.name)
+    assert len(run) == res.n_samples
+    assert np.allclose(run.t, np.arange(res.n_samples) * 1e-3, rtol=0.0, atol=1e-12)  # s_k - s_0 = k T
+    # A fresh period applied exactly the command that answered its sample.
+    answered = ~np.isnan(run.tau_cmd).any(axis=1)
+    same = answered & np.all(run.tau_applied == run.tau_cmd, axis=1)
+    assert int(same.sum()) == fresh, (int(same.sum()), fresh, stale)
+    if res.status == "completed":
+        assert fresh >= REALTIME_MIN_FRESH * res.n_samples and plant["safe_stops"] == 0
 
-    def on_diag(msg: DiagnosticArray) -> None:
-        for st in msg.status:
-            if st.name.startswith("controller_node: "):
-                windows.append({kv.key: kv.value for kv in st.values})
 
-    probe.node.create_subscription(DiagnosticArray, "/diagnostics", on_diag, 100)
-    files = scenario("triangle", "constant", "pid_afc").param_files
-    rt = {"timing_mode": "realtime", "use_sim_time": False}
-    ctrl = nodes.start("controller_node", files, rt, ready=False)
-    traj = nodes.start("trajectory_node", files, rt, ready=False)
+@pytest.mark.parametrize("layout", ["composed", "separate"])
+def test_realtime_run_accounts_for_every_tick(ros_env, tmp_path, layout: str) -> None:
+    sc = scenario("triangle", "harmonic", "pid_afc")
+    res = run_scenario(sc, tmp_path, mode="realtime", duration=1.0, layout=layout)
+    assert res.status in ("completed", "degraded"), res.message
+    _accounting(res)
+    print(f"realtime {layout}: {res.status}: {res.message}")
+
+
+def _plant_diagnostics(path) -> list[tuple[int, str, dict[str, str]]]:
+    out = []
+    with open_recording(path) as rec:
+        for _log, _pub, msg in rec.messages("/diagnostics"):
+            for st in msg.status:
+                if st.name.startswith("plant_node"):
+                    out.append((st.level[0] if isinstance(st.level, bytes) else st.level, st.message,
+                                {kv.key: kv.value for kv in st.values}))
+    return out
+
+
+def test_an_overloaded_realtime_plant_says_so(ros_env, tmp_path) -> None:
+    """A plant that cannot hold 1 kHz (here: 200 RK4 substeps per period) reports the achieved rate as a
+    WARN on /diagnostics and the run is not 'completed'."""
+    sc = scenario("rectangle", "none", "pid")
+    extra = tmp_path / "slow.yaml"
+    extra.write_text("plant_node:\n  ros__parameters:\n    physics_dt: 5.0e-6\n")
+    from rrr3_bringup.offline import Scenario
+
+    slow = Scenario("rectangle-none-pid-slow", (*sc.param_files, extra))
+    res = run_scenario(slow, tmp_path, mode="realtime", duration=1.0)
+    assert res.status == "degraded", res.message
+    assert "missed deadlines" in res.message
+    diags = _plant_diagnostics(res.mcap)
+    warned = [(m, v) for level, m, v in diags if level == int.from_bytes(DiagnosticStatus.WARN, "little")]
+    assert warned, diags[:3]
+    assert any("tick rate" in m or "missed deadlines" in m for m, _ in warned), warned[:3]
+    assert all("window_rate_hz" in v for _, v in warned)
+
+
+def test_stopped_controller_gives_safe_stop_and_the_loop_resumes(nodes, probe) -> None:
+    """Realtime, separate processes: SIGSTOP of the controller for 0.5 s (command_timeout 0.1 s) brakes
+    the plant (SAFE_STOP); after SIGCONT fresh commands come back and the plant runs to its end."""
+    files = paper_files("path_triangle", "dist_none", "ctrl_pid")
+    rt = {"timing_mode": "realtime"}
+    js = probe.record(JointState, "joint_states")
+    ctrl = nodes.start("controller_node", files, rt)
+    traj = nodes.start("trajectory_node", files, rt)
+    plant = nodes.start("plant_node", files, {**rt, "duration": 3.0, "min_subscribers": 3})
+    probe.wait_for(lambda: len(js.rows) > 300, 60.0, "0.3 s of the realtime run")
+    ctrl.send_signal(signal.SIGSTOP)
+    time.sleep(0.5)
+    ctrl.send_signal(signal.SIGCONT)
+    assert plant.wait(60.0) == 0, plant.log_tail()
     for proc in (ctrl, traj):
+        proc.send_signal(signal.SIGINT)
+        assert proc.wait(10.0) == 0
+    stats = nodes.stats("plant_node")
+    assert stats["state"] == "DONE" and stats["safe_stops"] >= 1
+    assert "SAFE_STOP" in plant.log_text() and "fresh commands again" in plant.log_text()
+    assert stats["fresh_commands"] + stats["stale_ticks"] == 3001
+    assert stats["stale_ticks"] >= 100  # at least the 0.1 s before the safe stop
+
+
+def test_realtime_nodes_exit_within_a_second_of_sigint(nodes) -> None:
+    files = paper_files("path_triangle", "dist_none", "ctrl_pid")
+    rt = {"timing_mode": "realtime"}
+    procs = [nodes.start("controller_node", files, rt), nodes.start("trajectory_node", files, rt),
+             nodes.start("plant_node", files, {**rt, "min_subscribers": 2})]
+    for proc in procs:
         proc.wait_for_log("ready: spinning", timeout=60.0)
-    plant = nodes.start("plant_node", files, {**rt, "duration": RUN_S})
-    assert plant.wait(timeout=RUN_S + 30.0) == 0, plant.log_tail()
-    assert ctrl.stop() == 0 and traj.stop() == 0
-    plant_stats, ctrl_stats = nodes.stats("plant_node"), nodes.stats("controller_node")
-    assert plant_stats["state"] == "DONE"
-    loop = ctrl_stats["loop"]
-    for key in (*TIMING_KEYS, "skipped_ticks"):
-        assert key in loop, key
-    print(f"realtime loop: {loop}; plant commands {plant_stats['commands']}")
-    # Within 10 % on a quiet machine (bench/bench_lockstep.py measures it over 60 s); this suite
-    # shares 2 cores with other processes, so the test allows 50 %.
-    assert abs(loop["period_p50_s"] - PERIOD) <= 0.5 * PERIOD, loop
-    # The loop closed: commands went out on most timer ticks (the two unsynchronised 1 kHz timers beat,
-    # so some ticks find no new sample; those are counted, not hidden).
-    assert loop["ticks"] + loop["skipped_ticks"] >= 0.75 * RUN_S / PERIOD, loop
-    assert loop["ticks"] >= 0.5 * plant_stats["published"]["joint_states"], (loop, plant_stats)
-    assert 0 <= loop["missed_deadlines"] < loop["ticks"] + loop["skipped_ticks"]
-    # The plant applied fresh commands through the run (measured: 40-60 % of its 1 kHz ticks carry a
-    # new one; the others hold the last, as the unsynchronised timers and newest-only queues imply).
-    assert plant_stats["commands"] >= 0.25 * RUN_S / PERIOD, plant_stats
-    # Diagnostics at 10 Hz carry the same fields per window; the busy windows run at 1 kHz too.
-    with probe.lock:
-        busy = [w for w in windows if int(w.get("ticks", "0")) >= 20]  # commands in a 0.1 s window
-    assert len(busy) >= 10, windows
-    assert all(k in w for w in busy for k in (*TIMING_KEYS, "rejected"))
-    p50 = statistics.median(float(w["period_p50_s"]) for w in busy)
-    assert abs(p50 - PERIOD) <= 0.5 * PERIOD, p50  # same allowance as above, for a shared machine
+    procs[2].wait_for_log("loop wired", timeout=60.0)
+    time.sleep(0.3)
+    for proc in procs:
+        proc.send_signal(signal.SIGINT)
+    t0 = time.monotonic()
+    for proc in procs:
+        assert proc.wait(5.0) == 0, proc.log_tail()
+    assert time.monotonic() - t0 < 1.0

@@ -11,6 +11,9 @@ setup(
     data_files=[
         ("share/ament_index/resource_index/packages", ["resource/" + package_name]),
         ("share/" + package_name, ["package.xml", *glob("README.md")]),
+        # The executables as plain files where ros2 run looks: their first lines handle a signal before the
+        # (slow) imports; a console_scripts wrapper would first import importlib.metadata or pkg_resources.
+        ("lib/" + package_name, ["bin/recorder_node", "bin/playback_node"]),
     ],
     install_requires=["setuptools"],
     extras_require={"test": ["pytest"]},
@@ -21,10 +24,4 @@ setup(
     description="Recording and playback: an MCAP recorder and player in rosbag2's format, the writer, "
     "the reader, schema text and recover.",
     license="Apache-2.0",
-    entry_points={
-        "console_scripts": [
-            "recorder_node = rrr3_bag.recorder_node:main",
-            "playback_node = rrr3_bag.playback_node:main",
-        ],
-    },
 )

@@ -15,6 +15,9 @@ setup(
         ("share/" + package_name + "/config/studies", glob("config/studies/*.yaml")),
         ("share/" + package_name + "/launch", glob("launch/*.launch.py")),
         ("bin", ["bin/rrr3"]),  # colcon puts <prefix>/bin on PATH: `rrr3` from any directory
+        # The executables as plain files where ros2 run looks: their first lines handle a signal before the
+        # (slow) imports; a console_scripts wrapper would first import importlib.metadata or pkg_resources.
+        ("lib/" + package_name, ["bin/loop_container"]),
     ],
     package_data={package_name: ["*.yaml"]},
     install_requires=["setuptools"],
@@ -25,9 +28,4 @@ setup(
     maintainer_email="rrr3@example.com",
     description="Experiment runner, offline closed-loop simulator, analysis and report.",
     license="Apache-2.0",
-    entry_points={
-        "console_scripts": [
-            "loop_container = rrr3_bringup.entry:loop_container",
-        ],
-    },
 )

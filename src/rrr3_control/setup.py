@@ -12,6 +12,9 @@ setup(
         ("share/ament_index/resource_index/packages", ["resource/" + package_name]),
         ("share/" + package_name, ["package.xml", *glob("README.md")]),
         ("share/" + package_name + "/config", glob("config/*.yaml")),
+        # The executables as plain files where ros2 run looks: their first lines handle a signal before the
+        # (slow) imports; a console_scripts wrapper would first import importlib.metadata or pkg_resources.
+        ("lib/" + package_name, ["bin/controller_node"]),
     ],
     package_data={package_name: ["*.yaml"]},
     install_requires=["setuptools"],
@@ -22,9 +25,4 @@ setup(
     maintainer_email="rrr3@example.com",
     description="PID and PID+AFC joint controllers and the controller_node.",
     license="Apache-2.0",
-    entry_points={
-        "console_scripts": [
-            'controller_node = rrr3_control.entry:controller_node'
-        ],
-    },
 )

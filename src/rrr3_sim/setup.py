@@ -12,6 +12,9 @@ setup(
         ("share/ament_index/resource_index/packages", ["resource/" + package_name]),
         ("share/" + package_name, ["package.xml", *glob("README.md")]),
         ("share/" + package_name + "/config", glob("config/*.yaml")),
+        # The executable as a plain file where ros2 run looks: its first lines handle a signal before the
+        # (slow) imports; a console_scripts wrapper would first import importlib.metadata or pkg_resources.
+        ("lib/" + package_name, ["bin/plant_node"]),
     ],
     package_data={package_name: ["*.yaml"]},
     install_requires=["setuptools"],
@@ -22,9 +25,4 @@ setup(
     maintainer_email="rrr3@example.com",
     description="Plant emulation: integrator, disturbances, sensor models and the plant_node.",
     license="Apache-2.0",
-    entry_points={
-        "console_scripts": [
-            'plant_node = rrr3_sim.entry:plant_node'
-        ],
-    },
 )

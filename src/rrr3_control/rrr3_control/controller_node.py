@@ -26,7 +26,6 @@ from typing import Any
 import numpy as np
 from diagnostic_msgs.msg import DiagnosticArray, DiagnosticStatus, KeyValue
 from rclpy.clock import Clock, ClockType
-from rclpy.event_handler import PublisherEventCallbacks, SubscriptionEventCallbacks
 from rrr3_ros.loop_protocol import InputLedger, PublisherGuard, SampleMatcher, Verdict
 from rrr3_ros.messages import JointOrder, JointStateOut, stamp_ns
 from rrr3_ros.node_main import RunnableNode, run_node
@@ -37,7 +36,7 @@ from sensor_msgs.msg import JointState
 from trajectory_msgs.msg import JointTrajectory
 
 from rrr3_control.controller import JointController, JointMeasurement, JointSetpoint, Mode
-from rrr3_control.controller_params import CONTROLLER_PARAMS, config_from_params
+from rrr3_control.controller_params import ControllerParams, config_from_params
 from rrr3_control.loop_stats import LoopStats
 
 Values = tuple[tuple[float, ...], ...]  # one message's joint-ordered arrays
@@ -48,31 +47,32 @@ KEEP_ANSWERS = 8  # answers kept for resends of recent samples
 class ControllerNode(RunnableNode):
     def __init__(self, **kwargs: object) -> None:
         super().__init__("controller_node", **kwargs)
-        self.params = declare_params(self, CONTROLLER_PARAMS)
-        self.ctrl = JointController(config_from_params(self.params))
-        on_param_change(self, CONTROLLER_PARAMS, self.apply_params)
-        self.names = list(self.params["joint_names"])
+        p = declare_params(self, ControllerParams)
+        self.params: dict[str, Any] = dict(p)  # the values in force, run-time changes applied
+        self.ctrl = JointController(config_from_params(p))
+        on_param_change(self, ControllerParams, self.apply_params)
+        self.names = list(p.joint_names)
         self.order = JointOrder(self.names)
-        self.lockstep = self.params["timing_mode"] == "lockstep"
-        self.period = float(self.params["control_period"])
-        self.stale_timeout = float(self.params["stale_timeout"])
-        self.stats_file = str(self.params["stats_file"])
-        self.min_subscribers = int(self.params["min_subscribers"])
+        self.lockstep = p.timing_mode == "lockstep"
+        self.period = p.control_period
+        self.stale_timeout = p.stale_timeout
+        self.stats_file = p.stats_file
+        self.min_subscribers = p.min_subscribers
         self.ledger = InputLedger()
         self.matcher: SampleMatcher[Values] = SampleMatcher(seconds_to_ns(self.period), self.lockstep, _same)
         self.input_guards = {t: PublisherGuard(t, self.ledger) for t in INPUTS}
         # realtime: only the newest sample matters (a backlog would add latency); lockstep: every one.
         q = data_qos()
         qs = q if self.lockstep else data_qos(1)
-        events = SubscriptionEventCallbacks(matched=lambda _i: self.check_graph())
-        for msg_type, topic, handler in ((JointState, "joint_states", self.on_joint_state),
-                                         (JointTrajectory, "joint_accelerations", self.on_acceleration),
-                                         (JointTrajectory, "joint_setpoint", self.on_setpoint)):
-            self.create_subscription(msg_type, topic, handler, qs, event_callbacks=events)
-        self.readers = {"joint_commands": 0, "afc_estimate": 0, "diagnostics": 0}
-        self.pub_cmd = self._publisher(JointState, "joint_commands")
-        self.pub_afc = self._publisher(JointState, "afc_estimate")
-        self.pub_diag = self._publisher(DiagnosticArray, "/diagnostics")
+        # Publisher counts come from the middleware per message, not from match events: with match-event
+        # callbacks on its subscriptions this EventsExecutor crashed (SIGSEGV) when a publisher came and went.
+        self.subs = {topic: self.create_subscription(msg_type, topic[1:], handler, qs)
+                     for msg_type, topic, handler in ((JointState, "/joint_states", self.on_joint_state),
+                                                      (JointTrajectory, "/joint_accelerations", self.on_acceleration),
+                                                      (JointTrajectory, "/joint_setpoint", self.on_setpoint))}
+        self.pub_cmd = self.create_publisher(JointState, "joint_commands", q)
+        self.pub_afc = self.create_publisher(JointState, "afc_estimate", q)
+        self.pub_diag = self.create_publisher(DiagnosticArray, "/diagnostics", q)
         self.out_cmd = JointStateOut(self.names, ("effort",))
         self.out_afc = JointStateOut(self.names, ("effort",))
         self.published = {"/joint_commands": 0, "/afc_estimate": 0, "/diagnostics": 0}
@@ -82,18 +82,8 @@ class ControllerNode(RunnableNode):
         self.stale = False
         self.stats = LoopStats(self.period)
         self.create_timer(0.1, self.watchdog, clock=Clock(clock_type=ClockType.STEADY_TIME))
-        self.get_logger().info(f"controller {self.ctrl.mode.value}, {self.params['timing_mode']}, "
+        self.get_logger().info(f"controller {self.ctrl.mode.value}, {p.timing_mode}, "
                                f"period {self.period} s")
-
-    def _publisher(self, msg_type: type, topic: str) -> Any:
-        """A publisher whose reader count is kept up to date by its match events (no graph query per tick)."""
-        key = topic.lstrip("/")
-
-        def matched(info: Any) -> None:
-            self.readers[key] = info.current_count
-
-        events = PublisherEventCallbacks(matched=matched)
-        return self.create_publisher(msg_type, topic, data_qos(), event_callbacks=events)
 
     # --- parameters at run time -----------------------------------------------------------
     def apply_params(self, changed: dict[str, Any]) -> None:
@@ -112,9 +102,11 @@ class ControllerNode(RunnableNode):
     def check_graph(self) -> None:
         for topic, guard in self.input_guards.items():
             names = [f"{i.node_namespace.rstrip('/')}/{i.node_name}" for i in self.get_publishers_info_by_topic(topic)]
-            if guard.update(names):
-                (self.get_logger().error if guard.foreign else self.get_logger().info)(
-                    guard.describe() if guard.foreign else f"{topic}: one publisher again, input accepted")
+            if guard.update(names, self.subs[topic].get_publisher_count()):
+                if guard.foreign:  # one call site per severity: rclpy's logger refuses to mix them
+                    self.get_logger().error(guard.describe())
+                else:
+                    self.get_logger().info(f"{topic}: one publisher again, input accepted")
 
     def _input(self, topic: str, msg: Any, parse: Callable[[Any], Values],
                add: Callable[[int, Values, int | None], Verdict]) -> None:
@@ -125,6 +117,8 @@ class ControllerNode(RunnableNode):
             self._refuse(topic, "malformed", str(exc))
             return
         guard = self.input_guards[topic]
+        if self.subs[topic].get_publisher_count() != guard.count:
+            self.check_graph()  # a publisher came or went: refuse from its first message on
         if guard.foreign:
             self._refuse(topic, "foreign publisher", guard.describe())
             return
@@ -135,8 +129,8 @@ class ControllerNode(RunnableNode):
             self.get_logger().warning(f"refused {topic} stamped {stamp} ns: {verdict.value}", throttle_duration_sec=1.0)
         elif verdict is Verdict.RESEND:
             self.answer_again(stamp)
-        elif verdict is Verdict.ACCEPTED:
-            self.answer_ready()
+        elif verdict in (Verdict.ACCEPTED, Verdict.DUPLICATE):
+            self.answer_ready()  # a repeat too: the sample may have come before joint_commands had its readers
 
     def _refuse(self, topic: str, reason: str, detail: str) -> None:
         n = self.ledger.refuse(topic, reason)
@@ -175,7 +169,7 @@ class ControllerNode(RunnableNode):
     # --- control --------------------------------------------------------------------------
     def answer_ready(self) -> None:
         """Answer the sample the matcher has complete, once joint_commands has its readers."""
-        if self.readers["joint_commands"] < self.min_subscribers:
+        if self.pub_cmd.get_subscription_count() < self.min_subscribers:
             return  # not wired yet: the plant resends its first sample until it is answered
         stamp = self.matcher.ready()
         if stamp is None:
@@ -202,7 +196,7 @@ class ControllerNode(RunnableNode):
         tau_cmd, q_star = self.answers[stamp]
         self.pub_cmd.publish(self.out_cmd.fill(stamp, tau_cmd))
         self.published["/joint_commands"] += 1
-        if self.readers["afc_estimate"]:  # analysis only: sent when someone listens
+        if self.pub_afc.get_subscription_count():  # analysis only: sent when someone listens
             self.pub_afc.publish(self.out_afc.fill(stamp, q_star))
             self.published["/afc_estimate"] += 1
 
@@ -230,7 +224,7 @@ class ControllerNode(RunnableNode):
         return values
 
     def publish_diagnostics(self) -> None:
-        if not self.readers["diagnostics"]:
+        if not self.pub_diag.get_subscription_count():
             return  # nobody listens yet (a recorder still discovering us): nothing is published, or lost
         foreign = [g.describe() for g in self.input_guards.values() if g.foreign]
         level = DiagnosticStatus.ERROR if self.stale else (DiagnosticStatus.WARN if foreign else DiagnosticStatus.OK)

@@ -136,32 +136,36 @@ class InputLedger:
 
 
 class PublisherGuard:
-    """One loop input topic has exactly one publisher, its peer; while more are there, input is refused.
+    """One loop topic has exactly one publisher (the peer, or the node itself for its outputs); while more
+    are there, input on it is refused.
 
-    The node feeds it the topic's current publishers (node names) on every match event and now and then;
-    DDS delivers no sample from a writer before matching it, so refusal starts before foreign data can
-    arrive on that topic.
+    The node feeds it the number of publishers its subscription has matched (the middleware keeps that
+    count; DDS delivers no sample from a writer it has not matched, so a check per message leaves no
+    window) and, now and then, their node names from the graph (for the record and the diagnostics).
     """
 
     def __init__(self, topic: str, ledger: InputLedger) -> None:
         self.topic = topic
         self.ledger = ledger
         self.publishers: list[str] = []
+        self.count = 0
 
     @property
     def foreign(self) -> bool:
-        return len(self.publishers) > 1
+        return self.count > 1
 
-    def update(self, publishers: Sequence[str]) -> bool:
-        """Record the current publishers; True when the foreign state changed."""
+    def update(self, publishers: Sequence[str], count: int | None = None) -> bool:
+        """Record the current publishers (names, and the matched count if known, which may run ahead of
+        the names while discovery completes); True when the foreign state changed."""
         was = self.foreign
         self.publishers = sorted(publishers)
+        self.count = max(len(self.publishers), count or 0)
         if self.foreign:
             self.ledger.foreign(self.topic, self.publishers)
         return was != self.foreign
 
     def describe(self) -> str:
-        return f"{self.topic} has {len(self.publishers)} publishers ({', '.join(self.publishers)}): input refused"
+        return f"{self.topic} has {self.count} publishers ({', '.join(self.publishers)}): input refused"
 
 
 @dataclass(frozen=True)

@@ -44,6 +44,8 @@ from rclpy.executors import Executor, SingleThreadedExecutor
 from rclpy.node import Node
 from rclpy.signals import SignalHandlerOptions
 
+from rrr3_ros.rcl_params import parse_ros_args
+
 # Longest time the loop blocks in the executor wait before it looks at the stop flag again.
 SPIN_PERIOD_S = 0.05
 # Before a deadline the loop stops sleeping in the wait this early and polls instead (wake-up jitter).
@@ -177,6 +179,8 @@ def run_nodes(make_nodes: Sequence[Callable[[], Node]], args: list[str] | None =
     signal.signal(signal.SIGTERM, stop.handle)
     nodes: list[Node] = []
     try:
+        # rcl's own parse error names a file and a line only; this one names the parameter, first.
+        parse_ros_args(args if args is not None else sys.argv)
         rclpy.init(args=args, signal_handler_options=SignalHandlerOptions.NO)
         spinner = make_executor(executor)
         for make in make_nodes:

@@ -79,8 +79,8 @@ def test_find_executable_skips_a_file_that_is_not_executable(tmp_path):
 
 
 def test_find_executable_finds_the_workspace_recorder():
-    path = find_executable("rrr3_bringup", "recorder_node")
-    assert path.name == "recorder_node" and path.parent.name == "rrr3_bringup"
+    path = find_executable("rrr3_bag", "recorder_node")
+    assert path.name == "recorder_node" and path.parent.name == "rrr3_bag"
 
 
 def test_ros_arguments_render_each_parameter_type(tmp_path):

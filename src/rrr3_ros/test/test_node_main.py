@@ -22,10 +22,10 @@ def env() -> dict[str, str]:
     return isolated_env()
 
 
-def _start(tmp_path: Path, tag: str, env: dict[str, str], **params) -> NodeProcess:
+def _start(tmp_path: Path, tag: str, env: dict[str, str], executor: str = "events", **params) -> NodeProcess:
     params.setdefault("marker", str(tmp_path / f"{tag}.marker"))
     return NodeProcess(
-        [sys.executable, TINY], tmp_path / f"{tag}.log", parameters=params, env=env
+        [sys.executable, TINY, "--executor", executor], tmp_path / f"{tag}.log", parameters=params, env=env
     )
 
 
@@ -49,7 +49,7 @@ def _signal_and_time(nodes: list[NodeProcess], sig: int) -> list[tuple[float, in
 @pytest.mark.parametrize("sig", [signal.SIGINT, signal.SIGTERM])
 def test_one_signal_exits_zero_within_bound(tmp_path, env, executor, sig):
     nodes = [
-        _start(tmp_path, f"n{i}", env | {"RRR3_EXECUTOR": executor}) for i in range(3)
+        _start(tmp_path, f"n{i}", env, executor) for i in range(3)
     ]
     try:
         results = _signal_and_time(nodes, sig)
@@ -115,10 +115,10 @@ def test_bad_parameter_gives_one_line_and_status_2(tmp_path, env):
 
 
 def test_unknown_executor_is_refused_by_name(tmp_path, env):
-    with _start(tmp_path, "exe", env | {"RRR3_EXECUTOR": "turbo"}) as node:
+    with _start(tmp_path, "exe", env, "turbo") as node:
         status = node.wait(timeout=10.0)
     assert status == 2
-    assert "RRR3_EXECUTOR='turbo'" in node.log_text()
+    assert "executor 'turbo' is not one of events, single" in node.log_text()
     assert "Traceback" not in node.log_text()
 
 

@@ -44,4 +44,9 @@ class TinyNode(RunnableNode):
 
 
 if __name__ == "__main__":
-    sys.exit(run_node(TinyNode))
+    # The executor comes first on the command line: tiny_node.py --executor events|single --ros-args ...
+    kind = "events"
+    if sys.argv[1:2] == ["--executor"]:
+        kind = sys.argv[2]
+        del sys.argv[1:3]
+    sys.exit(run_node(TinyNode, executor=kind))

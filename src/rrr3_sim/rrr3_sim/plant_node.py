@@ -34,7 +34,6 @@ import numpy as np
 from diagnostic_msgs.msg import DiagnosticArray, DiagnosticStatus, KeyValue
 from geometry_msgs.msg import PoseStamped
 from rclpy.clock import Clock, ClockType
-from rclpy.event_handler import PublisherEventCallbacks, QoSPublisherMatchedInfo, SubscriptionEventCallbacks
 from rclpy.qos import QoSProfile
 from rosgraph_msgs.msg import Clock as ClockMsg
 from rrr3_model.kinematics import SingularityError, elbows, platform_joints
@@ -60,7 +59,7 @@ from trajectory_msgs.msg import JointTrajectory
 from visualization_msgs.msg import MarkerArray
 
 from rrr3_sim.plant import PlantSample
-from rrr3_sim.plant_params import PLANT_PARAMS, plant_setup
+from rrr3_sim.plant_params import PlantParams, plant_setup
 
 MARKER_PERIOD_S = 1.0 / 30.0  # mechanism markers at about 30 Hz of simulated time, for a viewer
 WATCH_PERIOD_S = 0.01  # wall: start-up check, lockstep resend/peer watchdog
@@ -75,32 +74,32 @@ RT_MAX_MISSED = 0.01
 class PlantNode(RunnableNode):
     def __init__(self, **kwargs: object) -> None:
         super().__init__("plant_node", **kwargs)
-        p = declare_params(self, PLANT_PARAMS)
+        p = declare_params(self, PlantParams)
         self.setup = plant_setup(p)
         self.plant = self.setup.make_plant()
         self.plant.warm_up()  # compile (or load) the integrator now, not inside the first control period
-        self.names = list(p["joint_names"])
+        self.names = list(p.joint_names)
         self.order = JointOrder(self.names)
-        self.lockstep = p["timing_mode"] == "lockstep"
+        self.lockstep = p.timing_mode == "lockstep"
         self.period = self.plant.config.control_period
         self.period_ns = seconds_to_ns(self.period)
-        duration = float(p["duration"])
-        self.last_k = round(duration / self.period) if duration > 0 else None  # the last sample of the run
-        self.min_subscribers = int(p["min_subscribers"])
-        self.start_delay = float(p["start_delay"])
-        self.stats_file = str(p["stats_file"])
+        # The last sample of the run (None: until stopped).
+        self.last_k = round(p.duration / self.period) if p.duration > 0 else None
+        self.min_subscribers = p.min_subscribers
+        self.start_delay = p.start_delay
+        self.stats_file = p.stats_file
         self.run = RunStateMachine()
         self.ledger = InputLedger()
         self.lock_gate = LockstepPlantGate()
         self.rt_gate = RealtimePlantGate()
-        self.watchdog = AnswerWatchdog(float(p["resend_period"]), float(p["peer_timeout"]))
-        self.timeout = CommandTimeout(float(p["command_timeout"]))
+        self.watchdog = AnswerWatchdog(p.resend_period, p.peer_timeout)
+        self.timeout = CommandTimeout(p.command_timeout)
         self.ticks = TickStats(self.period)
         self.fresh = self.stale = 0
         self._window_fresh = self._window_stale = 0
         self.commands = 0
         q = data_qos()
-        self.listeners: dict[str, int] = {}
+        self.listened: dict[str, Any] = {}
         self.published: dict[str, int] = {}
         self.pub_js = self._publisher(JointState, "joint_states", q)
         self.pub_acc = self._publisher(JointTrajectory, "joint_accelerations", q)
@@ -120,8 +119,8 @@ class PlantNode(RunnableNode):
         # The loop's inputs and outputs each have one publisher; more is another run or an intruder.
         guarded = [COMMANDS, "/joint_states", "/joint_accelerations"] + (["/clock"] if self.lockstep else [])
         self.input_guards = {t: PublisherGuard(t, self.ledger) for t in guarded}
-        self.create_subscription(JointState, "joint_commands", self.on_command, q if self.lockstep else data_qos(1),
-                                 event_callbacks=SubscriptionEventCallbacks(matched=lambda _i: self.check_graph()))
+        self.sub_cmd = self.create_subscription(JointState, "joint_commands", self.on_command,
+                                                q if self.lockstep else data_qos(1))
         self.k = 0  # index of the current sample (published, its period open)
         self.sample: PlantSample | None = None
         self.held = np.zeros(3)  # realtime: the torque applied until a fresh command replaces it
@@ -134,7 +133,7 @@ class PlantNode(RunnableNode):
         self.create_timer(WATCH_PERIOD_S, self.watch, clock=steady)
         self.create_timer(GRAPH_PERIOD_S, self.check_graph, clock=steady)
         self.create_timer(1.0, self.publish_diagnostics, clock=steady)
-        priority = int(p["realtime_priority"])
+        priority = p.realtime_priority
         if priority and not self.lockstep:
             try:  # the main thread runs the ticks; the middleware's threads keep their scheduling
                 os.sched_setscheduler(0, os.SCHED_FIFO, os.sched_param(priority))
@@ -142,19 +141,15 @@ class PlantNode(RunnableNode):
                 raise ValueError(f"parameter 'realtime_priority' = {priority}: SCHED_FIFO refused by the OS "
                                  f"({exc.strerror}; needs CAP_SYS_NICE): use 0") from None
         self.get_logger().info(
-            f"plant {p['timing_mode']}: period {self.period} s, physics {self.plant.config.physics_dt} s, "
+            f"plant {p.timing_mode}: period {self.period} s, physics {self.plant.config.physics_dt} s, "
             f"disturbance {self.setup.disturbance.describe()}, backend {self.plant.backend}")
 
     def _publisher(self, msg_type: type, topic: str, qos: QoSProfile) -> Any:
-        """A publisher whose reader count is kept up to date by its match events (no graph query per tick)."""
         key = topic.lstrip("/")
         self.published[key] = 0
-        self.listeners[key] = 0
-
-        def matched(info: QoSPublisherMatchedInfo) -> None:
-            self.listeners[key] = info.current_count
-
-        return self.create_publisher(msg_type, topic, qos, event_callbacks=PublisherEventCallbacks(matched=matched))
+        pub = self.create_publisher(msg_type, topic, qos)
+        self.listened[key] = pub.get_subscription_count  # the middleware's matched count: no graph query
+        return pub
 
     def _send(self, key: str, pub: Any, msg: Any) -> None:
         pub.publish(msg)
@@ -164,7 +159,8 @@ class PlantNode(RunnableNode):
     def check_graph(self) -> None:
         for topic, guard in self.input_guards.items():
             names = [f"{i.node_namespace.rstrip('/')}/{i.node_name}" for i in self.get_publishers_info_by_topic(topic)]
-            if guard.update(names):
+            count = self.sub_cmd.get_publisher_count() if topic == COMMANDS else None
+            if guard.update(names, count):
                 if guard.foreign:
                     self.get_logger().error(guard.describe())
                 else:
@@ -185,8 +181,11 @@ class PlantNode(RunnableNode):
         except ValueError as exc:
             self.refuse("malformed", str(exc))
             return
-        if self.input_guards[COMMANDS].foreign:
-            self.refuse("foreign publisher", self.input_guards[COMMANDS].describe())
+        guard = self.input_guards[COMMANDS]
+        if self.sub_cmd.get_publisher_count() != guard.count:
+            self.check_graph()  # a commander came or went: refuse from its first message on
+        if guard.foreign:
+            self.refuse("foreign publisher", guard.describe())
             return
         stamp = stamp_ns(msg)
         verdict = (self.lock_gate if self.lockstep else self.rt_gate).offer(stamp, effort)
@@ -256,7 +255,7 @@ class PlantNode(RunnableNode):
             self.plant.safe_stop()
             self.end(RunState.SINGULAR, f"simulation stopped: {exc}")
             return False
-        if self.listeners["joint_states_true"]:
+        if self.listened["joint_states_true"]():
             self._send("joint_states_true", self.pub_true,
                        self.out_true.fill(stamp, sample.true_position, sample.true_velocity, self.plant.applied))
         if self.last_k is not None and self.k >= self.last_k:
@@ -306,7 +305,10 @@ class PlantNode(RunnableNode):
         self.publish_diagnostics()
 
     def end(self, state: RunState, why: str) -> None:
-        (self.get_logger().info if state is RunState.DONE else self.get_logger().error)(f"{state}: {why}")
+        if state is RunState.DONE:  # one call site per severity: rclpy's logger refuses to mix them
+            self.get_logger().info(f"{state}: {why}")
+        else:
+            self.get_logger().error(f"{state}: {why}")
         self.run.to(state, why)
         self.deadline = None
         self.wall_end = time.monotonic()
@@ -328,11 +330,11 @@ class PlantNode(RunnableNode):
         (self.lock_gate if self.lockstep else self.rt_gate).published(ns)
         self.publish_loop_topics()
         self.watchdog.sent(time.monotonic())
-        if self.listeners["platform_pose"]:
+        if self.listened["platform_pose"]():
             self._send("platform_pose", self.pub_pose, self.out_pose.fill(ns, s.pose))
-        if self.listeners["disturbance"]:
+        if self.listened["disturbance"]():
             self._send("disturbance", self.pub_dist, self.out_dist.fill(ns, s.disturbance))
-        if self.k % self.marker_every == 0 and self.listeners["mechanism_markers"]:
+        if self.k % self.marker_every == 0 and self.listened["mechanism_markers"]():
             robot = self.plant.robot
             self._send("mechanism_markers", self.pub_markers, mechanism_markers(
                 ns, robot.base_joints, elbows(robot, s.true_position), platform_joints(robot, s.pose)))
@@ -375,7 +377,7 @@ class PlantNode(RunnableNode):
         return {"window_fresh_ratio": round(fresh, 4), **{f"window_{k}": v for k, v in w.items()}}, warnings
 
     def publish_diagnostics(self) -> None:
-        if not self.listeners["diagnostics"]:
+        if not self.listened["diagnostics"]():
             return  # nobody listens yet (a recorder still discovering us): nothing is published, or lost
         values = self.loop_values()
         warnings = self.foreign_topics()

@@ -103,8 +103,9 @@ class PlantParams(ParamGroup):
                                    "time in realtime mode", min=1e-3, max=3600.0)
     min_subscribers: int = param(1, "lockstep: joint_states readers to wait for before the first sample",
                                  min=0, max=100)
-    start_delay: float = param(0.0, "lockstep: wall seconds to wait once the readers are there, so that every "
-                               "endpoint of a slower participant (the recorder) has matched too", min=0.0, max=60.0)
+    start_delay: float = param(0.5, "wall seconds to wait once the loop is wired before the first sample: every "
+                               "endpoint of a slower participant (a recorder) matches, and another run already on "
+                               "this domain is discovered, so the start is refused", min=0.0, max=60.0)
     stats_file: str = param("", "write a JSON summary (messages published per topic) here at exit", path="write")
     resend_period: float = param(0.05, "lockstep: a sample nobody answered is resent after this much wall time, "
                                  "s (loss recovery; never changes the physics)", min=0.001, max=10.0)

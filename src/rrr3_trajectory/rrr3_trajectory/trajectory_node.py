@@ -18,9 +18,7 @@ from pathlib import Path
 
 import numpy as np
 from geometry_msgs.msg import PoseStamped
-from rclpy.event_handler import SubscriptionEventCallbacks
 from rclpy.qos import DurabilityPolicy, QoSProfile, ReliabilityPolicy
-from rrr3_model.params import load_robot
 from rrr3_ros.loop_protocol import InputLedger, PublisherGuard, SetpointSchedule
 from rrr3_ros.messages import JointPointOut, PoseOut, stamp_ns
 from rrr3_ros.node_main import RunnableNode, run_node
@@ -31,9 +29,8 @@ from sensor_msgs.msg import JointState
 from std_msgs.msg import Bool
 from trajectory_msgs.msg import JointTrajectory
 
-from rrr3_trajectory.config import trajectory_from_config
 from rrr3_trajectory.setpoints import JointSetpoints
-from rrr3_trajectory.trajectory_params import TRAJECTORY_PARAMS, path_config
+from rrr3_trajectory.trajectory_params import TrajectoryParams, trajectory_setup
 
 BLOCK = 1000  # setpoints computed per vectorised call
 SAMPLES = "/joint_states"
@@ -42,13 +39,13 @@ SAMPLES = "/joint_states"
 class TrajectoryNode(RunnableNode):
     def __init__(self, **kwargs: object) -> None:
         super().__init__("trajectory_node", **kwargs)
-        p = declare_params(self, TRAJECTORY_PARAMS)
-        self.traj = trajectory_from_config(path_config(p), load_robot(str(p["robot_file"]) or None))
-        self.names = list(p["joint_names"])
-        self.stats_file = str(p["stats_file"])
-        self.min_subscribers = int(p["min_subscribers"])
-        self.lockstep = p["timing_mode"] == "lockstep"
-        self.period_ns = seconds_to_ns(float(p["publish_period"]))
+        p = declare_params(self, TrajectoryParams)
+        self.traj = trajectory_setup(p)
+        self.names = list(p.joint_names)
+        self.stats_file = p.stats_file
+        self.min_subscribers = p.min_subscribers
+        self.lockstep = p.timing_mode == "lockstep"
+        self.period_ns = seconds_to_ns(p.publish_period)
         self.schedule = SetpointSchedule(self.period_ns, self.lockstep)
         self.ledger = InputLedger()
         self.guard = PublisherGuard(SAMPLES, self.ledger)
@@ -64,20 +61,22 @@ class TrajectoryNode(RunnableNode):
         self.announced = False
         self.block_start = -1
         self.block: JointSetpoints | None = None
-        self.create_subscription(JointState, "joint_states", self.on_sample, q if self.lockstep else data_qos(1),
-                                 event_callbacks=SubscriptionEventCallbacks(matched=lambda _i: self.check_graph()))
+        self.sub_js = self.create_subscription(JointState, "joint_states", self.on_sample,
+                                               q if self.lockstep else data_qos(1))
         self.get_logger().info(
-            f"{p['path']} path, {p['timing']} timing, duration {self.traj.duration:.3f} s, "
+            f"{p.path} path, {p.timing} timing, duration {self.traj.duration:.3f} s, "
             f"min singularity measures {self.traj.measures.parallel.min():.3f} (parallel), "
             f"{self.traj.measures.serial.min():.3f} (serial)")
 
     def check_graph(self) -> None:
         names = [f"{i.node_namespace.rstrip('/')}/{i.node_name}" for i in self.get_publishers_info_by_topic(SAMPLES)]
-        if self.guard.update(names) and self.guard.foreign:
+        if self.guard.update(names, self.sub_js.get_publisher_count()) and self.guard.foreign:
             self.get_logger().error(self.guard.describe())
 
     def on_sample(self, msg: JointState) -> None:
         stamp = stamp_ns(msg)
+        if self.sub_js.get_publisher_count() != self.guard.count:
+            self.check_graph()
         if self.guard.foreign:
             self.ledger.refuse(SAMPLES, "foreign publisher")
             return
