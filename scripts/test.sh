@@ -5,5 +5,5 @@ root="$(cd "$(dirname "${BASH_SOURCE[0]}")/.." && pwd)"
 cd "$root"
 # shellcheck disable=SC1091
 . scripts/env.sh
-ruff check src test bench scripts
+ruff check src test bench scripts examples
 exec python -m pytest "$@"

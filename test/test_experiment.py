@@ -1,45 +1,46 @@
-"""The experiment runner end to end: real node processes and the recorder, one short lockstep run.
-
-Checks the run folder, that nothing published is missing from the MCAP file, that standard readers
-(rosbags' AnyReader, mcap_ros2) open it with the right types and counts, that the recorded run equals
-the offline runner's, and that a node dying mid-run stops the run with a message naming it while the
-partial recording stays readable.
+"""The experiment runner and `rrr3 paper` end to end: a whole paper scenario (8001 samples) recorded with
+nothing lost, read by standard readers, equal to offline; the run folder and summary; `rrr3 paper` printing
+the domain that a second process can watch, its exit status and table; a node dying mid-run.
 """
 
 from __future__ import annotations
 
+import json
 import os
+import re
 import signal
 import subprocess
+import sys
 import threading
 import time
 from pathlib import Path
 
 import numpy as np
 import pytest
+from loop_helpers import Probe, assert_equals_offline
 from rosbags.highlevel import AnyReader
 from rrr3_bag.mcap_bag import MissingTopicError, RecordingError, open_recording
-from rrr3_bringup.analysis import compare, load_run, loop_diagnostics
+from rrr3_bringup.analysis import load_run, loop_diagnostics
 from rrr3_bringup.cli import main as cli_main
-from rrr3_bringup.experiment import ExperimentError, run_scenario
+from rrr3_bringup.experiment import RECORD_TOPICS, run_scenario
 from rrr3_bringup.matrix import scenario
-from rrr3_bringup.offline import load_scenario, run_offline
+from rrr3_bringup.offline import load_scenario
+from rrr3_ros.launch import isolated_env
+from sensor_msgs.msg import JointState
 
-# A full paper scenario (the rectangle at 0.1 m/s: 8 s of simulated time, 8001 control samples), so
-# "nothing lost" is shown on a whole run, as the main job records it.
-SCENARIO = ("rectangle", "harmonic", "pid_afc")
+SCENARIO = ("rectangle", "harmonic", "pid_afc")  # 8 s of simulated time: 8001 samples
 N_PATH = 8001
-
 EXPECTED_TYPES = {
     "/joint_states": "sensor_msgs/msg/JointState",
     "/joint_accelerations": "trajectory_msgs/msg/JointTrajectory",
     "/joint_setpoint": "trajectory_msgs/msg/JointTrajectory",
     "/joint_commands": "sensor_msgs/msg/JointState",
+    "/joint_states_true": "sensor_msgs/msg/JointState",
     "/platform_pose": "geometry_msgs/msg/PoseStamped",
     "/desired_pose": "geometry_msgs/msg/PoseStamped",
     "/disturbance": "sensor_msgs/msg/JointState",
     "/afc_estimate": "sensor_msgs/msg/JointState",
-    "/clock": "rosgraph_msgs/msg/Clock",
+    "/trajectory_done": "std_msgs/msg/Bool",
     "/diagnostics": "diagnostic_msgs/msg/DiagnosticArray",
     "/mechanism_markers": "visualization_msgs/msg/MarkerArray",
 }
@@ -47,32 +48,43 @@ EXPECTED_TYPES = {
 
 @pytest.fixture(scope="module")
 def run(tmp_path_factory):
-    sc = scenario(*SCENARIO)
-    return sc, run_scenario(sc, tmp_path_factory.mktemp("runs"))
+    """The whole path, composed, on a fresh domain the runner picks itself."""
+    env = {k: v for k, v in isolated_env(1).items() if k != "ROS_DOMAIN_ID"}
+    saved = dict(os.environ)
+    os.environ.clear()
+    os.environ.update(env)
+    try:
+        sc = scenario(*SCENARIO)
+        return sc, run_scenario(sc, tmp_path_factory.mktemp("runs"))
+    finally:
+        os.environ.clear()
+        os.environ.update(saved)
 
 
-def test_run_folder_and_exit_statuses(run):
-    _, res = run
+def test_run_folder_summary_and_status(run):
+    sc, res = run
     folder = Path(res.folder)
-    assert res.status == "completed"
-    assert res.exit_codes == {"plant_node": 0, "controller_node": 0, "trajectory_node": 0, "recorder": 0}
-    for name in ("run.mcap", "params.yaml", "summary.json", "plant_node.log", "controller_node.log",
-                 "trajectory_node.log", "recorder.log"):
+    assert res.status == "completed", res.message
+    assert res.exit_codes == {"loop_container": 0}
+    assert res.n_samples == N_PATH == load_scenario(sc).n_samples and res.whole_path
+    for name in ("run.mcap", "params.yaml", "summary.json", "loop_container.log"):
         assert (folder / name).is_file(), name
-    # The exact parameters used rebuild the same scenario offline.
+    summary = json.loads((folder / "summary.json").read_text())
+    assert summary["status"] == "completed" and summary["reasons"] == []
+    assert summary["nodes"]["plant_node"]["samples"] == N_PATH
+    assert summary["nodes"]["plant_node"]["safe_stops"] == 0
+    assert summary["nodes"]["trajectory_node"]["done"] is True
+    assert 1 <= summary["domain_id"] <= 101
     assert "disturbance.harmonic_amplitude" in (folder / "params.yaml").read_text()
 
 
 def test_nothing_published_is_missing(run):
     _, res = run
-    published: dict[str, int] = {}
-    for counts in res.published.values():
-        for topic, n in counts.items():
-            key = topic if topic.startswith("/") else f"/{topic}"
-            published[key] = published.get(key, 0) + n
-    assert published["/joint_states"] >= N_PATH  # the path, and the few periods until the runner stops
-    for topic, n in published.items():
-        assert res.recorded.get(topic, 0) == n, f"{topic}: published {n}, recorded {res.recorded.get(topic)}"
+    assert res.delivery() == {}
+    for topic in RECORD_TOPICS:
+        assert res.recorded.get(topic, 0) == res.published.get(topic, 0), topic
+    for topic in ("/platform_pose", "/disturbance", "/joint_states_true", "/afc_estimate"):
+        assert res.recorded[topic] == N_PATH, topic
 
 
 def test_rosbags_and_mcap_ros2_read_it(run):
@@ -85,35 +97,29 @@ def test_rosbags_and_mcap_ros2_read_it(run):
         msgs = [reader.deserialize(raw, c.msgtype) for c, _t, raw in reader.messages(connections=conns)]
     assert len(msgs) == res.recorded["/joint_states"]
     assert list(msgs[0].name) == ["joint1", "joint2", "joint3"]
-    with open_recording(res.mcap) as rec:
-        first = next(m for _l, _p, m in rec.messages("/joint_states"))
-    np.testing.assert_array_equal(np.asarray(first.position), np.asarray(msgs[0].position))
+    from mcap_ros2.reader import read_ros2_messages
+
+    first = next(iter(read_ros2_messages(str(res.mcap), topics=["/joint_states"])))
+    np.testing.assert_array_equal(np.asarray(first.ros_msg.position), np.asarray(msgs[0].position))
 
 
 def test_recorded_run_equals_offline_run(run):
     sc, res = run
-    setup = load_scenario(sc)
-    assert setup.n_samples == N_PATH
-    ros = load_run(res.mcap, sc.name).head(N_PATH)
-    off = run_offline(setup)
-    d = compare(ros, off)
-    assert d["samples"] == N_PATH
-    assert d["max_abs_diff_q"] <= 1e-9
-    assert d["max_abs_diff_tau_cmd"] <= 1e-9
+    assert_equals_offline(res, sc)
 
 
 def test_loop_diagnostics_are_recorded(run):
     _, res = run
-    diag = loop_diagnostics(res.mcap)
+    diag = loop_diagnostics(res.mcap, "plant_node")
     assert diag["t"].size >= 1
-    assert np.nansum(diag["ticks"]) > 0
+    assert np.nanmax(diag["samples"]) > 0
 
 
-def test_analyse_command_writes_report_and_comparison(run, tmp_path, capsys):
+def test_analyse_gives_the_runners_numbers(run, tmp_path):
     _, res = run
     assert cli_main(["analyse", str(res.mcap), "--offline", "--out", str(tmp_path)]) == 0
-    assert (tmp_path / "metrics.md").is_file() and (tmp_path / "ros_vs_offline.md").is_file()
-    assert any(p.name.startswith("loop_") for p in tmp_path.iterdir())
+    table = (tmp_path / "ros_vs_offline.md").read_text()
+    assert f"| {res.name} | {N_PATH} | 0 | 0 |" in table, table
 
 
 def test_truncated_and_missing_recordings_get_clear_errors(run, tmp_path, capsys):
@@ -121,34 +127,84 @@ def test_truncated_and_missing_recordings_get_clear_errors(run, tmp_path, capsys
     data = res.mcap.read_bytes()
     cut = tmp_path / "cut.mcap"
     cut.write_bytes(data[: len(data) // 2])
-    with pytest.raises(RecordingError, match="truncated"):
+    with pytest.raises(RecordingError, match=r"cut\.mcap"):
         load_run(cut)
     assert cli_main(["analyse", str(cut), "--out", str(tmp_path / "a")]) == 2
-    assert "recover" in capsys.readouterr().err
+    err = capsys.readouterr().err
+    assert "recover" in err and "Traceback" not in err
     garbage = tmp_path / "garbage.mcap"
     garbage.write_bytes(b"not an mcap file at all" * 10)
     with pytest.raises(RecordingError):
         load_run(garbage)
-    with pytest.raises(RecordingError, match=r"not found|does not exist"):
+    with pytest.raises(RecordingError, match=r"not found|does not exist|no such"):
         load_run(tmp_path / "absent.mcap")
 
 
 def test_missing_topic_is_named(run, tmp_path):
-    """A recording without /afc_estimate: the analysis names the topic."""
+    """A recording without /joint_states: the analysis names the topic."""
     _, res = run
     from rrr3_bag.mcap_bag import Rosbag2McapWriter
 
     src = open_recording(res.mcap)
     out = tmp_path / "partial.mcap"
+    keep = [t for t in src.topics() if t != "/joint_states"]
     with Rosbag2McapWriter(out) as w:
-        for topic, msgtype in src.topics().items():
-            if topic != "/afc_estimate":
-                w.add_topic(topic, msgtype, src.offered_qos(topic))
-        for m in src.raw_messages([t for t in src.topics() if t != "/afc_estimate"]):
+        for topic in keep:
+            w.add_topic(topic, src.topics()[topic], src.offered_qos(topic))
+        for m in src.raw_messages(keep):
             w.write(m.topic, m.data, m.log_time_ns, m.publish_time_ns)
     src.close()
-    with pytest.raises(MissingTopicError, match="/afc_estimate"):
+    with pytest.raises(MissingTopicError, match="/joint_states"):
         load_run(out)
+
+
+def test_rrr3_paper_prints_the_domain_and_a_second_process_can_watch(ros_env, tmp_path):
+    """`rrr3 paper` on one scenario prints the domain of the run; a listener there (another process's view:
+    a probe on that domain) hears joint_states while the run goes, and is welcome: the run completes."""
+    env = {k: v for k, v in ros_env.items() if k != "ROS_DOMAIN_ID"}
+    proc = subprocess.Popen([sys.executable, "-m", "rrr3_bringup.cli", "paper", "triangle-none-pid_afc", "--duration",
+                             "6.0", "--out", str(tmp_path)], env=env, stderr=subprocess.PIPE, text=True)
+    heard = 0
+    try:
+        line = ""
+        deadline = time.monotonic() + 60
+        while "ROS_DOMAIN_ID=" not in line and time.monotonic() < deadline:
+            line = proc.stderr.readline()
+        domain = int(re.search(r"ROS_DOMAIN_ID=(\d+)", line).group(1))
+        probe = Probe(domain)
+        try:
+            js = probe.record(JointState, "joint_states")
+            probe.wait_for(lambda: len(js.rows) > 10, 60.0, "joint_states heard from the run's domain")
+            heard = len(js.rows)
+        finally:
+            probe.close()
+        rest = proc.communicate(timeout=120)[1]
+    finally:
+        if proc.poll() is None:
+            proc.kill()
+    assert proc.returncode == 0, rest
+    assert heard > 10
+    assert "completed" in (tmp_path / "ros_vs_offline.md").read_text()
+
+
+def test_rrr3_paper_exit_status_tells_a_disturbed_run(ros_env, tmp_path, capsys):
+    """A run that does not complete (here: a node killed) makes `rrr3 paper` exit 1 and say why."""
+    sc = scenario("triangle", "constant", "pid")
+    folder = tmp_path / "runs" / sc.name
+    killer = threading.Thread(target=_kill_when_running, args=(folder, "controller_node"))
+    killer.start()
+    try:
+        code = cli_main(["paper", sc.name, "--layout", "separate", "--duration", "30", "--out", str(tmp_path)])
+    finally:
+        killer.join()
+    assert code == 1
+    err = capsys.readouterr().err
+    assert f"{sc.name} failed" in err and "controller_node exited with -9" in err, err
+    assert "| failed |" in (tmp_path / "ros_vs_offline.md").read_text()
+    summary = json.loads((folder / "summary.json").read_text())
+    assert summary["status"] == "failed" and summary["exit_codes"]["controller_node"] == -signal.SIGKILL
+    with open_recording(folder / "run.mcap") as rec:  # the others were stopped; the partial file is readable
+        assert rec.counts()["/joint_states"] > 0
 
 
 def _kill_when_running(folder: Path, node: str) -> None:
@@ -163,17 +219,13 @@ def _kill_when_running(folder: Path, node: str) -> None:
         os.kill(int(pid), signal.SIGKILL)
 
 
-def test_a_node_dying_stops_the_run_and_names_it(tmp_path):
-    sc = scenario("triangle", "constant", "pid")
-    folder = tmp_path / sc.name
-    killer = threading.Thread(target=_kill_when_running, args=(folder, "controller_node"))
-    killer.start()
-    try:
-        with pytest.raises(ExperimentError, match="controller_node") as err:
-            run_scenario(sc, tmp_path, duration=30.0)
-    finally:
-        killer.join()
-    assert "last lines of controller_node" in str(err.value)
-    # The others were stopped, the partial recording is complete and readable.
-    with open_recording(folder / "run.mcap") as rec:
-        assert rec.count("/joint_states") > 0
+def test_realtime_through_the_cli_reports_and_analyses(ros_env, tmp_path):
+    """`rrr3 paper --mode realtime`: no crash, a table with the run's status, a recording analysis reads."""
+    code = cli_main(["paper", "triangle-harmonic-pid_afc", "--mode", "realtime", "--duration", "1.0",
+                     "--out", str(tmp_path)])
+    table = (tmp_path / "ros_vs_offline.md").read_text()
+    status = re.search(r"\| triangle-harmonic-pid_afc \| (\w+) \|", table).group(1)
+    assert status in ("completed", "degraded")
+    assert code == (0 if status == "completed" else 1)
+    run = load_run(tmp_path / "runs" / "triangle-harmonic-pid_afc" / "run.mcap")
+    assert len(run) == 1001

@@ -12,7 +12,7 @@ from dataclasses import replace
 from pathlib import Path
 
 from rrr3_bringup.matrix import paper_matrix, parse_scenario_name
-from rrr3_bringup.metrics import markdown_table
+from rrr3_bringup.metrics import markdown_table, window_ratios
 from rrr3_bringup.offline import Scenario, load_scenario, run_offline
 from rrr3_bringup.report import write_report
 from rrr3_bringup.run_data import RunData
@@ -25,10 +25,10 @@ def _reports(runs: Sequence[RunData], out: Path, title: str) -> str:
     flat = [r for r in runs if "gravity" not in r.name]
     grav = [r for r in runs if "gravity" in r.name]
     if flat:
-        text.append(markdown_table(write_report(flat, out, f"{title}, g = 0")))
+        text.append(markdown_table(write_report(flat, out, f"{title}, g = 0"), window_ratios(flat)))
     if grav:
-        text.append("With gravity (0, -9.81) m/s^2:\n\n"
-                    + markdown_table(write_report(grav, out / "gravity", f"{title}, gravity -y")))
+        text.append("With gravity (0, -9.81) m/s^2:\n\n" + markdown_table(
+            write_report(grav, out / "gravity", f"{title}, gravity -y"), window_ratios(grav)))
     return "\n".join(text)
 
 
@@ -143,7 +143,7 @@ def _analyse(args: argparse.Namespace) -> int:
     runs = []
     lines = ["| run | samples | max abs diff q (rad) | max abs diff tau (Nm) |", "|---|---|---|---|"]
     for f in args.recording:
-        path = Path(f)
+        path = Path(f).resolve()
         run = load_run(path)  # named by its rrr3.scenario, else its folder (run.mcap) or file name
         runs.append(run)
         if not len(run):

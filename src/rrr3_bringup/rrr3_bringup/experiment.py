@@ -124,8 +124,6 @@ def run_parameters(scenario: Scenario, mode: str, n_samples: int, folder: Path, 
                   "rrr3.scenario": scenario.name, "rrr3.joint_names": ",".join(params["plant_node"]["joint_names"])}
         params["recorder"] = {
             "output": str(record), "topics": list(RECORD_TOPICS), "overwrite": True,
-            # One process: the events executor cannot give the DDS source time; the log time stands in.
-            "publish_time": "receive" if layout == "composed" else "source",
             "custom_data": [f"{k}={v}" for k, v in custom.items()],
         }
     return params

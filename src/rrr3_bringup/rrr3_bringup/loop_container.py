@@ -5,7 +5,7 @@
 container does for C++ components, and spins them on one EventsExecutor: a sample goes from the plant
 to the controller and back without leaving the process, at several times the rate of separate
 processes. Each node reads its own section of the parameter files by node name (the recorder's is
-`recorder:`, with `publish_time: receive`, as this executor cannot pass message info). The nodes and
+`recorder:`). The nodes and
 their topics are exactly those of the separate executables; the process exits with the plant's status
 (0 done, 3 singular, 4 failed) once it ends the run, after every node's shutdown (the recorder's last).
 """
