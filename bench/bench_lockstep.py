@@ -1,25 +1,23 @@
-"""Lockstep loop speed of the rrr3 node suite beside a bare ping-pong, a per-node profile, realtime jitter.
+"""The ROS loop's speed and timing beside its transport, in one run (a benchmark: figures, no pass/fail).
 
 Usage (after ``. scripts/env.sh``)::
 
-    python bench/bench_lockstep.py [--sim-seconds 3] [--pingpong-seconds 3] [--profile-seconds 2]
-                                   [--realtime-seconds 60] [--realtime-scenario triangle-none-pid]
-                                   [--executor single|events] [--no-controller-sim-time] [--top 8] [--workdir DIR]
+    python bench/bench_lockstep.py [--sim-seconds 5] [--pingpong-seconds 5] [--realtime-seconds 60]
+                                   [--startup-runs 3] [--scenario triangle-constant-pid_afc] [--workdir DIR]
 
-One run, four parts, each on its own isolated ROS graph (fresh ROS_DOMAIN_ID, localhost discovery):
+Each part on its own isolated ROS graph (fresh ROS_DOMAIN_ID, localhost discovery):
 
-a) lockstep: plant_node + controller_node + trajectory_node (paper scenario triangle-constant-pid_afc)
-   for ``--sim-seconds`` of sim time; ticks/s = 1 / mean command period from the controller's stats_file.
-b) bare ping-pong (bench/pingpong_nodes.py, same executor and messages, no work): 'pair' = one
-   joint_states out, one joint_commands back; 'plant' = the plant's five messages out, the
-   controller's two back. Prints suite / bare ratios.
-profile: the lockstep graph again with every node under ``python -m cProfile -o`` (run as
-   ``python -m <package>.<node>``); top functions by own time, rrr3 functions by cumulative time.
-c) realtime: the three nodes on wall-clock timers at 1 kHz for ``--realtime-seconds`` (0 skips it) on
-   ``--realtime-scenario`` (default triangle-none-pid; a run that reaches a singularity is reported, not fatal);
-   period p50/p99/max, missed deadlines (period > 1.5 T) and latency from the controller's stats_file.
+(a) lockstep, separate processes: plant_node, controller_node, trajectory_node as ``ros2 run`` starts them,
+    for ``--sim-seconds``; ticks/s = samples / wall time of the run (the plant's own count).
+(b) the bare two-process ping-pong with the plant's message set (bench/pingpong_nodes.py: messages built once,
+    no work; the same executor): round trips/s, and (a) / (b).
+(c) lockstep, composed: the same three nodes in one loop_container process; with and without the recorder.
+(d) the main job's start-up: a recorded composed run of one sample through the runner, wall time from
+    start to the end of the run (what each of the paper's 12 runs pays beyond its simulated time).
+(e) realtime, composed, recorded, for ``--realtime-seconds``: plant tick period and its error against 1 ms,
+    share of ticks with a fresh command, missed deadlines, sensor-to-command latency (the controller's).
 
-Logs, stats files and .prof files stay in the work directory (printed at the end).
+Absolute figures depend on the machine and its load (printed at start and end); compare the ratios.
 """
 
 from __future__ import annotations
@@ -28,39 +26,19 @@ import argparse
 import json
 import math
 import os
-import pstats
 import re
 import sys
 import tempfile
-import time
-from collections.abc import Callable
-from dataclasses import dataclass
 from pathlib import Path
 
+from rrr3_bringup.experiment import run_scenario
 from rrr3_bringup.matrix import parse_scenario_name
-from rrr3_ros.launch import NodeProcess, ParamValue, isolated_env
-from rrr3_ros.node_main import EXECUTOR_ENV, EXECUTORS, READY_TEXT
+from rrr3_ros.launch import NodeProcess, find_executable, isolated_env
+from rrr3_ros.node_main import READY_TEXT
 
 HERE = Path(__file__).resolve().parent
-SCENARIO = ("triangle", "constant", "pid_afc")
-EXIT_SINGULAR = 3  # plant_node's status when the motion reaches the singularity margin
 RATE_LINE = re.compile(r"round trips/s: ([0-9.]+)")
-
-
-@dataclass(frozen=True)
-class NodeRole:
-    key: str  # short name for files and tables
-    package: str
-    executable: str
-
-    @property
-    def module(self) -> str:
-        return f"{self.package}.{self.executable}"
-
-
-PLANT = NodeRole("plant", "rrr3_sim", "plant_node")
-CONTROLLER = NodeRole("controller", "rrr3_control", "controller_node")
-TRAJECTORY = NodeRole("trajectory", "rrr3_trajectory", "trajectory_node")
+NODES = (("rrr3_control", "controller_node"), ("rrr3_trajectory", "trajectory_node"), ("rrr3_sim", "plant_node"))
 
 
 def _positive(text: str) -> float:
@@ -70,217 +48,129 @@ def _positive(text: str) -> float:
     return value
 
 
-def _non_negative(text: str) -> float:
-    value = float(text)
-    if not (math.isfinite(value) and value >= 0):
-        raise argparse.ArgumentTypeError(f"must be a number >= 0, got {text!r}")
-    return value
+def _plant_overrides(workdir: Path, tag: str, seconds: float, mode: str, readers: int) -> Path:
+    """A parameter layer for the run: duration, stats files, readers to wait for."""
+    f = workdir / f"{tag}.yaml"
+    f.write_text(
+        f"plant_node:\n  ros__parameters:\n    duration: {seconds}\n    timing_mode: {mode}\n"
+        f"    min_subscribers: {readers}\n    stats_file: {workdir / (tag + '_plant.json')}\n"
+        f"controller_node:\n  ros__parameters:\n    timing_mode: {mode}\n"
+        f"    stats_file: {workdir / (tag + '_controller.json')}\n"
+        f"trajectory_node:\n  ros__parameters:\n    timing_mode: {mode}\n"
+        f"    stats_file: {workdir / (tag + '_trajectory.json')}\n")
+    return f
 
 
-def _start(role: NodeRole, workdir: Path, tag: str, env: dict[str, str], params: dict[str, ParamValue],
-           profile: bool, files: tuple[Path, ...]) -> NodeProcess:
-    """One suite node with the scenario's parameter ``files``; under cProfile when ``profile``."""
-    stats = {"stats_file": str(workdir / f"{tag}_{role.key}.json")}
-    log = workdir / f"{tag}_{role.key}.log"
-    if profile:
-        prof = workdir / f"{tag}_{role.key}.prof"
-        argv = [sys.executable, "-m", "cProfile", "-o", str(prof), "-m", role.module]
-        return NodeProcess(argv, log, params_files=files, parameters=params | stats, env=env)
-    return NodeProcess.from_package(role.package, role.executable, log, params_files=files,
-                                    parameters=params | stats, env=env)
+def _stats(workdir: Path, tag: str) -> dict[str, dict]:
+    return {k: json.loads((workdir / f"{tag}_{k}.json").read_text()) for k in ("plant", "controller")}
 
 
-def run_graph(workdir: Path, tag: str, mode: str, seconds: float, profile: bool = False, executor: str = "single",
-              controller_sim_time: bool = True, name: str = "-".join(SCENARIO),
-              exit_ok: tuple[int, ...] = (0,)) -> dict[str, dict]:
-    """Run plant, controller, trajectory until the plant reaches ``seconds`` of sim time; their stats.
-
-    lockstep: the plant starts last (it waits for its readers anyway). realtime: plant, controller, then
-    trajectory, each once the previous one spins, so the path's t = 0 (the trajectory's first tick) finds
-    the plant braked at rest on the first vertex instead of seconds behind a running setpoint.
-    ``name``: the paper scenario; ``exit_ok``: plant exit statuses accepted (3 = stopped at a singularity).
-    """
-    files = parse_scenario_name(name).param_files
-    env = isolated_env() | {EXECUTOR_ENV: executor}
-    lockstep = mode == "lockstep"
-    common: dict[str, ParamValue] = {"timing_mode": mode}
-    follower = common | {"use_sim_time": lockstep}
-    controller = common | {"use_sim_time": lockstep and controller_sim_time}
-    plant_params = common | {"duration": seconds}
-    order = ((CONTROLLER, controller), (TRAJECTORY, follower), (PLANT, plant_params)) if lockstep else (
-        (PLANT, plant_params), (CONTROLLER, controller), (TRAJECTORY, follower))
-    procs: dict[str, NodeProcess] = {}
+def lockstep_separate(workdir: Path, scenario: str, seconds: float) -> dict[str, dict]:
+    files = [*parse_scenario_name(scenario).param_files, _plant_overrides(workdir, "sep", seconds, "lockstep", 2)]
+    env = isolated_env()
+    procs = [NodeProcess.from_package(pkg, exe, workdir / f"sep_{exe}.log", env=env, params_files=files)
+             for pkg, exe in NODES]
     try:
-        for role, params in order:
-            procs[role.key] = _start(role, workdir, tag, env, params, profile, files)
-            procs[role.key].wait_for_log(READY_TEXT, timeout=120.0)
-        plant = procs[PLANT.key]
-        # lockstep under cProfile runs a few times slower; realtime takes >= seconds of wall time.
-        status = plant.wait(timeout=60.0 + seconds * (40.0 if profile else 5.0))
-        if status not in exit_ok:
-            raise RuntimeError(f"{tag}: plant_node exited with {status}:\n{plant.log_tail()}")
+        code = procs[-1].wait(timeout=120 + 20 * seconds)
+        if code != 0:
+            raise RuntimeError(f"plant_node exited with {code}:\n{procs[-1].log_tail()}")
     finally:
-        codes = {key: p.stop(timeout=10.0) for key, p in reversed(procs.items())}
-    bad = {key: code for key, code in codes.items() if code not in (exit_ok if key == PLANT.key else (0,))}
-    if bad:
-        raise RuntimeError(f"{tag}: nodes exited with {bad}; logs in {workdir}")
-    return {r.key: json.loads((workdir / f"{tag}_{r.key}.json").read_text())
-            for r in (PLANT, CONTROLLER, TRAJECTORY)}
+        for p in procs:
+            p.stop(timeout=10.0)
+    return _stats(workdir, "sep")
 
 
-def run_pingpong(workdir: Path, message_set: str, seconds: float, executor: str = "single") -> float:
-    """Round trips/s of the bare ping-pong with ``message_set`` ('pair' or 'plant')."""
-    env = isolated_env() | {EXECUTOR_ENV: executor}
+def lockstep_composed(workdir: Path, scenario: str, seconds: float, record: bool) -> dict[str, dict]:
+    tag = "comp_rec" if record else "comp"
+    files = [*parse_scenario_name(scenario).param_files, _plant_overrides(workdir, tag, seconds, "lockstep", 2)]
+    nodes = "plant_node,controller_node,trajectory_node"
+    if record:
+        rec = workdir / f"{tag}_recorder.yaml"
+        rec.write_text(f"recorder:\n  ros__parameters:\n    output: {workdir / (tag + '.mcap')}\n    overwrite: true\n"
+                       "    topics: [/joint_states, /joint_accelerations, /joint_setpoint, /desired_pose, "
+                       "/joint_commands, /platform_pose, /disturbance, /joint_states_true, /afc_estimate]\n")
+        files.append(rec)
+        nodes += ",recorder"
+    env = isolated_env()
+    exe = find_executable("rrr3_bringup", "loop_container", env)
+    with NodeProcess([exe, "--nodes", nodes], workdir / f"{tag}.log", env=env, params_files=files) as proc:
+        code = proc.wait(timeout=120 + 20 * seconds)
+        if code != 0:
+            raise RuntimeError(f"loop_container exited with {code}:\n{proc.log_tail()}")
+    return _stats(workdir, tag)
+
+
+def pingpong(workdir: Path, seconds: float) -> float:
+    """Round trips/s of the bare ping-pong with the plant's message set."""
+    env = isolated_env()
     script = [sys.executable, str(HERE / "pingpong_nodes.py")]
-    with NodeProcess([*script, "pong", "--set", message_set], workdir / f"pong_{message_set}.log",
-                     env=env) as pong:
+    with NodeProcess([*script, "pong", "--set", "plant"], workdir / "pong.log", env=env) as pong:
         pong.wait_for_log(READY_TEXT, timeout=60.0)
-        with NodeProcess([*script, "ping", "--set", message_set], workdir / f"ping_{message_set}.log",
-                         env=env, parameters={"seconds": seconds}) as ping:
+        with NodeProcess([*script, "ping", "--set", "plant"], workdir / "ping.log", env=env,
+                         parameters={"seconds": seconds}) as ping:
             ping.wait(timeout=seconds + 60.0)
             match = RATE_LINE.search(ping.log_text())
             if match is None:
-                raise RuntimeError(f"ping ({message_set}) printed no rate:\n{ping.log_tail()}")
+                raise RuntimeError(f"ping printed no rate:\n{ping.log_tail()}")
             return float(match.group(1))
-
-
-def loop_rate(stats: dict) -> float:
-    """Ticks/s of the lockstep loop: 1 / mean period between the controller's commands."""
-    return 1.0 / float(stats["controller"]["loop"]["period_mean_s"])
-
-
-def _label(func: tuple[str, int, str]) -> str:
-    filename, line, name = func
-    if filename == "~":
-        return name  # a C function: pstats writes "{method 'x' of 'y' objects}"
-    parts = Path(filename).parts
-    short = "/".join(parts[-2:]) if len(parts) >= 2 else filename
-    return f"{short}:{line}({name})"
-
-
-def _loop_shares(rows: dict, ticks: int) -> Callable[[tuple], float]:
-    """share(f): the fraction of f's cumulative time spent on behalf of the spin loop's hot callers.
-
-    Hot: called at least once a tick, or node_main's spin loop itself; everything else is start-up.
-    pstats keeps time per caller edge only: a function called from a cold caller (start-up) and from
-    the loop gets its time split by edge, and that split is passed down to its callees in proportion.
-    """
-    memo: dict[tuple, float] = {f: 1.0 for f in rows if f[2] == "_spin_until_stopped"}  # the loop's root
-
-    def share(f: tuple) -> float:
-        if f in memo:
-            return memo[f]
-        memo[f] = 1.0  # a cycle counts as in the loop
-        row = rows.get(f)
-        if row is None:
-            return 1.0
-        if row[1] < ticks:
-            memo[f] = 0.0
-            return 0.0
-        edges = row[4]  # caller -> (primitive calls, calls, own time, cumulative time)
-        total = sum(e[3] for e in edges.values())
-        if total > 0:
-            memo[f] = sum(e[3] * share(c) for c, e in edges.items()) / total
-        return memo[f]
-
-    return share
-
-
-def profile_summary(prof: Path, ticks: int, top: int) -> str:
-    """Where one node's time goes: idle wait, start-up, and per tick the hot functions (called >= once a tick).
-
-    Own time ranks everything (rclpy, numpy, rrr3); cumulative time ranks the rrr3 functions, so a
-    callback's cost shows with what it calls, without what start-up called (e.g. the JIT compile in
-    Plant.warm_up, see _loop_shares). Per-tick figures include cProfile's own overhead.
-    """
-    st = pstats.Stats(str(prof))
-    total = st.total_tt  # type: ignore[attr-defined]
-    rows = st.stats  # type: ignore[attr-defined]  # func -> (primitive calls, calls, own time, cumulative, callers)
-    wait = sum(v[2] for f, v in rows.items() if f[2] == "<built-in method rclpy._rclpy_pybind11.wait>")
-    spin = sum(v[3] for f, v in rows.items() if f[2] == "_spin_until_stopped")
-    hot = {f: v for f, v in rows.items() if v[1] >= ticks and f[2] != "<built-in method rclpy._rclpy_pybind11.wait>"}
-    own = sorted(hot.items(), key=lambda kv: kv[1][2], reverse=True)[:top]
-    in_loop = _loop_shares(rows, ticks)
-    ours = sorted(((f, v[1], v[3] * in_loop(f)) for f, v in hot.items() if "/rrr3_" in f[0]),
-                  key=lambda row: row[2], reverse=True)[:top]
-    us = 1e6 / ticks
-    lines = [f"  profiled {total:.2f} s: start-up and shutdown {total - spin:.2f} s, spin loop {spin:.2f} s of which "
-             f"idle in rcl wait {wait:.2f} s, busy {spin - wait:.2f} s = {us * (spin - wait):.0f} us/tick "
-             f"({ticks} ticks)",
-             "  hot functions by own time, us/tick (calls/tick):"]
-    lines += [f"    {us * v[2]:8.1f}  ({v[1] / ticks:4.1f})  {_label(f)}" for f, v in own]
-    lines.append("  hot rrr3 functions by cumulative time, us/tick (calls/tick):")
-    lines += [f"    {us * ct:8.1f}  ({nc / ticks:4.1f})  {_label(f)}" for f, nc, ct in ours]
-    return "\n".join(lines)
 
 
 def _ms(seconds: float) -> str:
     return f"{1e3 * seconds:.3f} ms"
 
 
-def realtime_summary(stats: dict) -> str:
-    loop = stats["controller"]["loop"]
-    return (f"  controller ticks {loop['ticks']}, skipped {loop['skipped_ticks']}; period p50 "
-            f"{_ms(loop['period_p50_s'])}, p99 {_ms(loop['period_p99_s'])}, max {_ms(loop['period_max_s'])}; "
-            f"missed deadlines (> 1.5 T) {loop['missed_deadlines']} "
-            f"({100 * loop['missed_deadlines'] / max(loop['ticks'] - 1, 1):.2f}%)\n"
-            f"  sensor-to-command latency p50 {_ms(loop['latency_p50_s'])}, p99 {_ms(loop['latency_p99_s'])}, "
-            f"max {_ms(loop['latency_max_s'])}; compute mean {_ms(loop['compute_mean_s'])}, "
-            f"max {_ms(loop['compute_max_s'])}; plant commands {stats['plant']['commands']}")
-
-
 def main() -> None:
     parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
-    parser.add_argument("--sim-seconds", type=_positive, default=3.0, help="lockstep sim time, s")
-    parser.add_argument("--pingpong-seconds", type=_positive, default=3.0, help="wall time per ping-pong, s")
-    parser.add_argument("--profile-seconds", type=_non_negative, default=2.0,
-                        help="sim time of the profiled lockstep run, s (0 = no profile)")
-    parser.add_argument("--realtime-seconds", type=_non_negative, default=60.0,
-                        help="realtime run length (plant sim time at 1 kHz), s (0 = no realtime run)")
-    parser.add_argument("--realtime-scenario", default="triangle-none-pid",
-                        help="paper scenario of the realtime run (a dropped tick holds the last command)")
-    parser.add_argument("--top", type=int, default=8, help="functions listed per node in the profile")
-    parser.add_argument("--executor", choices=EXECUTORS, default="single",
-                        help="executor of every node, suite and ping-pong ($RRR3_EXECUTOR)")
-    parser.add_argument("--no-controller-sim-time", action="store_true",
-                        help="lockstep controller without use_sim_time (no /clock subscription of its own)")
-    parser.add_argument("--workdir", type=Path, default=None, help="keep logs/stats/profiles here")
+    parser.add_argument("--sim-seconds", type=_positive, default=5.0, help="lockstep sim time per run, s")
+    parser.add_argument("--pingpong-seconds", type=_positive, default=5.0, help="wall time of the ping-pong, s")
+    parser.add_argument("--realtime-seconds", type=float, default=60.0, help="realtime run, s (0 = skip)")
+    parser.add_argument("--startup-runs", type=int, default=3, help="one-sample runs timed for the start-up")
+    parser.add_argument("--scenario", default="triangle-constant-pid_afc", help="paper scenario")
+    parser.add_argument("--workdir", type=Path, default=None, help="keep logs and stats here")
     args = parser.parse_args()
     workdir = args.workdir or Path(tempfile.mkdtemp(prefix="rrr3_bench_lockstep_"))
     workdir.mkdir(parents=True, exist_ok=True)
-
     print("load average (1, 5, 15 min) at start: {:.2f} {:.2f} {:.2f} on {} cores".format(
         *os.getloadavg(), os.cpu_count()), flush=True)
-    t0 = time.perf_counter()
-    stats = run_graph(workdir, "lockstep", "lockstep", args.sim_seconds, executor=args.executor,
-                      controller_sim_time=not args.no_controller_sim_time)
-    wall = time.perf_counter() - t0
-    suite = loop_rate(stats)
-    loop = stats["controller"]["loop"]
-    print(f"(a) lockstep suite ({args.executor} executor, controller use_sim_time "
-          f"{not args.no_controller_sim_time}), {'-'.join(SCENARIO)}, {args.sim_seconds} s sim: {suite:8.1f} ticks/s "
-          f"(period mean {_ms(loop['period_mean_s'])}, p50 {_ms(loop['period_p50_s'])}, "
-          f"p99 {_ms(loop['period_p99_s'])}; controller compute mean {_ms(loop['compute_mean_s'])}; "
-          f"{loop['ticks']} ticks, {wall:.1f} s wall incl. start-up)", flush=True)
-    for message_set in ("pair", "plant"):
-        bare = run_pingpong(workdir, message_set, args.pingpong_seconds, args.executor)
-        print(f"(b) bare ping-pong '{message_set}': {bare:8.1f} round trips/s; suite / bare = "
-              f"{suite / bare:.3f} (bare period {_ms(1 / bare)}, suite overhead "
-              f"{_ms(1 / suite - 1 / bare)} per tick)", flush=True)
-    if args.profile_seconds > 0:
-        prof_stats = run_graph(workdir, "profile", "lockstep", args.profile_seconds, profile=True,
-                               executor=args.executor, controller_sim_time=not args.no_controller_sim_time)
-        print(f"profile (cProfile, {args.profile_seconds} s sim, "
-              f"{loop_rate(prof_stats):.1f} ticks/s under the profiler):")
-        for role in (PLANT, CONTROLLER, TRAJECTORY):
-            prof = workdir / f"profile_{role.key}.prof"
-            print(f" {role.executable}:\n{profile_summary(prof, prof_stats['plant']['commands'], args.top)}")
+
+    sep = lockstep_separate(workdir, args.scenario, args.sim_seconds)["plant"]["ticks_per_s"]
+    bare = pingpong(workdir, args.pingpong_seconds)
+    print(f"(a) lockstep, separate processes: {sep:8.1f} ticks/s", flush=True)
+    print(f"(b) bare two-process ping-pong, plant's message set: {bare:8.1f} round trips/s; "
+          f"(a) / (b) = {sep / bare:.3f}", flush=True)
+    comp = lockstep_composed(workdir, args.scenario, args.sim_seconds, record=False)
+    comp_rec = lockstep_composed(workdir, args.scenario, args.sim_seconds, record=True)
+    print(f"(c) lockstep, composed: {comp['plant']['ticks_per_s']:8.1f} ticks/s "
+          f"({comp['plant']['ticks_per_s'] / 1000:.1f}x real time); with the recorder in the process: "
+          f"{comp_rec['plant']['ticks_per_s']:8.1f} ticks/s; controller compute mean "
+          f"{_ms(comp['controller']['compute_mean_s'])}", flush=True)
+
+    sc = parse_scenario_name(args.scenario)
+    walls = []
+    for i in range(args.startup_runs):
+        res = run_scenario(sc, workdir / f"startup{i}", duration=0.001)
+        if res.status != "completed":
+            raise RuntimeError(f"start-up run: {res.status}: {res.message}")
+        walls.append(res.wall_s)
+    print(f"(d) main job, one recorded composed run of 2 samples, wall from start to end: "
+          f"{', '.join(f'{w:.2f}' for w in walls)} s (median {sorted(walls)[len(walls) // 2]:.2f} s)", flush=True)
+
     if args.realtime_seconds > 0:
-        rt = run_graph(workdir, "realtime", "realtime", args.realtime_seconds, executor=args.executor,
-                       name=args.realtime_scenario, exit_ok=(0, EXIT_SINGULAR))
-        plant = rt["plant"]
-        print(f"(c) realtime 1 kHz, {args.realtime_scenario}, {args.realtime_seconds} s asked: plant {plant['state']} "
-              f"at sim time {plant['sim_time']:.3f} s {plant['message']}\n{realtime_summary(rt)}")
+        res = run_scenario(sc, workdir / "realtime", mode="realtime", duration=args.realtime_seconds)
+        plant, ctrl = res.nodes["plant_node"], res.nodes["controller_node"]
+        rt = plant["realtime"]
+        ticks = plant["fresh_commands"] + plant["stale_ticks"]
+        print(f"(e) realtime 1 kHz, composed, recorded, {args.realtime_seconds} s: status {res.status}"
+              f"{' (' + res.message + ')' if res.reasons else ''}\n"
+              f"    plant: {rt['ticks']} ticks on time of {ticks} periods; period p50 {_ms(rt['period_p50_s'])}, "
+              f"p99 {_ms(rt['period_p99_s'])}, max {_ms(rt['period_max_s'])}; |period - 1 ms| p99 "
+              f"{_ms(rt['period_error_p99_s'])}; lateness p99 {_ms(rt['late_p99_s'])}; missed deadlines "
+              f"{rt['missed_deadlines']} ({100 * rt['missed_deadlines'] / max(ticks, 1):.2f}%)\n"
+              f"    fresh command on {100 * plant['fresh_commands'] / max(ticks, 1):.2f}% of ticks; safe stops "
+              f"{plant['safe_stops']}\n"
+              f"    controller: sensor-to-command latency p50 {_ms(ctrl['loop']['latency_p50_s'])}, "
+              f"p99 {_ms(ctrl['loop']['latency_p99_s'])}, max {_ms(ctrl['loop']['latency_max_s'])}; "
+              f"compute mean {_ms(ctrl['loop']['compute_mean_s'])}", flush=True)
     print("load average at end: {:.2f} {:.2f} {:.2f}".format(*os.getloadavg()))
     print(f"work directory: {workdir}")
 

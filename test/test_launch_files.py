@@ -100,7 +100,7 @@ def test_recording_adds_the_recorder_and_every_writer_waits_for_it(tmp_path):
     assert (p["plant_node"]["min_subscribers"], p["controller_node"]["min_subscribers"],
             p["trajectory_node"]["min_subscribers"]) == (3, 2, 2)
     assert p["plant_node"]["duration"] == 0.0  # until stopped
-    assert p["recorder"]["publish_time"] == "source"
+    assert "publish_time" not in p["recorder"]  # the DDS source stamp, the default, in either layout
 
 
 def test_own_controller_starts_no_controller_node(tmp_path):
@@ -108,7 +108,7 @@ def test_own_controller_starts_no_controller_node(tmp_path):
                        tmp_path)
     assert plan.nodes == ("recorder", "trajectory_node", "plant_node")
     assert plan.composed
-    assert _params(plan)["recorder"]["publish_time"] == "receive"  # one process: no DDS source time
+    assert "publish_time" not in _params(plan)["recorder"]  # the recorder takes the source time in-process too
 
 
 @pytest.mark.parametrize(("args", "message"), [

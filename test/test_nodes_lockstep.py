@@ -154,13 +154,20 @@ def test_dead_controller_fails_the_run_loudly(nodes, probe) -> None:
     assert "no command answered sample" in stats["message"] and "for 1.0 s" in stats["message"], stats["message"]
 
 
-def test_plant_refuses_to_start_beside_another_run(nodes, probe, tmp_path: Path) -> None:
-    """A second plant on a domain where a loop already runs fails its start (exit 4), naming the topic."""
+def test_a_second_plant_on_the_domain_disturbs_both_runs_loudly(nodes, probe, tmp_path: Path) -> None:
+    """A second plant on a domain where a loop already runs: it refuses to start when it sees the first
+    (exit 4, naming the topic); if the first was not yet discovered when it started, the two loops refuse each
+    other's input and it fails on its peer timeout. Either way the first run records the foreign publisher."""
     files = paper_files("path_triangle", "dist_none", "ctrl_pid")
     run = ManualRun(nodes, probe, ("path_triangle", "dist_none", "ctrl_pid"), 0.0)
     run.first_sample()
-    second = nodes.start("plant_node", files, {"min_subscribers": 1}, tag="_second")
+    second = nodes.start("plant_node", files, {"min_subscribers": 1, "peer_timeout": 2.0}, tag="_second")
     assert second.wait(60.0) == EXIT_FAILED, second.log_tail()
     stats = nodes.stats("plant_node_second")
-    assert stats["state"] == "FAILED" and "another publisher" in stats["message"], stats["message"]
-    assert "/joint_states" in stats["message"] and stats["samples"] == 0
+    assert stats["state"] == "FAILED", stats
+    assert "another publisher" in stats["message"] or "no command answered sample 0" in stats["message"]
+    time.sleep(0.3)  # the first plant's graph check (10 Hz) sees the second
+    run.plant.send_signal(signal.SIGINT)
+    assert run.plant.wait(10.0) == 0
+    first = nodes.stats("plant_node")
+    assert "/joint_states" in first["ledger"]["foreign_publishers"], first["ledger"]

@@ -125,6 +125,7 @@ class PlantNode(RunnableNode):
         self.sample: PlantSample | None = None
         self.held = np.zeros(3)  # realtime: the torque applied until a fresh command replaces it
         self.wired_since: float | None = None
+        self.wiring: tuple[int, ...] = ()  # the graph as last seen while waiting to start
         self.start_ns = 0  # s_0
         self.start_wall = 0.0  # monotonic time of sample 0 (realtime deadlines)
         self.deadline: float | None = None
@@ -218,8 +219,9 @@ class PlantNode(RunnableNode):
         """Leave WAITING once the loop is wired (readers and a commander matched, then start_delay);
         refuse to start where another publisher already is on the loop's topics."""
         self.check_graph()
-        if self.pub_js.get_subscription_count() < self.min_subscribers or not self.input_guards[COMMANDS].publishers:
-            self.wired_since = None
+        graph = (self.pub_js.get_subscription_count(), *(g.count for g in self.input_guards.values()))
+        if graph[0] < self.min_subscribers or not self.input_guards[COMMANDS].count or graph != self.wiring:
+            self.wired_since, self.wiring = None, graph  # not wired, or the graph still changes: wait on
             return
         self.wired_since = self.wired_since or now
         if now - self.wired_since < self.start_delay:
