@@ -26,6 +26,7 @@ from typing import Any
 import numpy as np
 from diagnostic_msgs.msg import DiagnosticArray, DiagnosticStatus, KeyValue
 from rclpy.clock import Clock, ClockType
+from rrr3_ros.graph import refresh_guard
 from rrr3_ros.loop_protocol import InputLedger, PublisherGuard, SampleMatcher, Verdict
 from rrr3_ros.messages import JointOrder, JointStateOut, stamp_ns
 from rrr3_ros.node_main import RunnableNode, run_node
@@ -99,15 +100,6 @@ class ControllerNode(RunnableNode):
         self.get_logger().info(f"parameters changed: {changed}")
 
     # --- inputs ---------------------------------------------------------------------------
-    def check_graph(self) -> None:
-        for topic, guard in self.input_guards.items():
-            names = [f"{i.node_namespace.rstrip('/')}/{i.node_name}" for i in self.get_publishers_info_by_topic(topic)]
-            if guard.update(names, self.subs[topic].get_publisher_count()):
-                if guard.foreign:  # one call site per severity: rclpy's logger refuses to mix them
-                    self.get_logger().error(guard.describe())
-                else:
-                    self.get_logger().info(f"{topic}: one publisher again, input accepted")
-
     def _input(self, topic: str, msg: Any, parse: Callable[[Any], Values],
                add: Callable[[int, Values, int | None], Verdict]) -> None:
         """The one boundary of every input: parse and check, refuse what the loop cannot have sent."""
@@ -117,8 +109,7 @@ class ControllerNode(RunnableNode):
             self._refuse(topic, "malformed", str(exc))
             return
         guard = self.input_guards[topic]
-        if self.subs[topic].get_publisher_count() != guard.count:
-            self.check_graph()  # a publisher came or went: refuse from its first message on
+        refresh_guard(self, guard, self.subs[topic].get_publisher_count())  # a second publisher: refused at once
         if guard.foreign:
             self._refuse(topic, "foreign publisher", guard.describe())
             return

@@ -132,8 +132,10 @@ def _spin_until_stopped(executor: Executor, nodes: Sequence[Node], stop: _StopRe
     timed = [n for n in nodes
              if isinstance(n, RunnableNode) and type(n).next_deadline is not RunnableNode.next_deadline]
     context = nodes[0].context
+    spins = 0
     while stop.signal_name is None and _requested(nodes) is None:
-        if not rclpy.ok(context=context):
+        spins += 1
+        if spins % 256 == 0 and not context.ok():  # someone shut rclpy down (rare: checked now and then)
             return
         timeout = SPIN_PERIOD_S
         for node in timed:

@@ -18,7 +18,7 @@ from types import ModuleType
 import numpy as np
 from rrr3_model.dynamics import forward_dynamics
 from rrr3_model.integrate import DEFAULT_MARGIN, State, check_margin, make_state, resolve_backend, rk4_step
-from rrr3_model.kinematics import DEFAULT_MODE, as_array, inverse_kinematics
+from rrr3_model.kinematics import DEFAULT_MODE, inverse_kinematics
 from rrr3_model.params import RobotParams
 
 from rrr3_sim.disturbances import Disturbance, NoDisturbance
@@ -139,10 +139,9 @@ class Plant:
         return np.clip(tau_cmd, -lim, lim)
 
     def step(self, tau_cmd: np.ndarray) -> State:
-        """Hold `tau_cmd` (saturated) for one control period; raises SingularityError at the margin."""
-        tau = self.saturate(as_array("tau_cmd", tau_cmd, 3))
-        if tau.shape != (3,):
-            raise ValueError(f"'tau_cmd' must have 3 elements, got shape {tau.shape}")
+        """Hold `tau_cmd` (float64 (3,), finite: the caller's contract, checked where it entered) saturated for
+        one control period; raises SingularityError at the margin."""
+        tau = self.saturate(tau_cmd)
         self.applied = tau
         k0 = self.steps * self.config.substeps
         h = self.config.physics_dt

@@ -37,6 +37,7 @@ from rclpy.clock import Clock, ClockType
 from rclpy.qos import QoSProfile
 from rosgraph_msgs.msg import Clock as ClockMsg
 from rrr3_model.kinematics import SingularityError, elbows, platform_joints
+from rrr3_ros.graph import refresh_guard
 from rrr3_ros.loop_protocol import (
     AnswerWatchdog,
     CommandTimeout,
@@ -158,14 +159,10 @@ class PlantNode(RunnableNode):
 
     # --- who else is on the loop's topics ------------------------------------------------------
     def check_graph(self) -> None:
+        """Publisher counts of the loop's topics (the names only when a count changed)."""
         for topic, guard in self.input_guards.items():
-            names = [f"{i.node_namespace.rstrip('/')}/{i.node_name}" for i in self.get_publishers_info_by_topic(topic)]
-            count = self.sub_cmd.get_publisher_count() if topic == COMMANDS else None
-            if guard.update(names, count):
-                if guard.foreign:
-                    self.get_logger().error(guard.describe())
-                else:
-                    self.get_logger().info(f"{topic}: one publisher again, input accepted")
+            count = self.sub_cmd.get_publisher_count() if topic == COMMANDS else self.count_publishers(topic)
+            if refresh_guard(self, guard, count):
                 self.publish_diagnostics()
 
     def foreign_topics(self) -> list[str]:
@@ -183,8 +180,7 @@ class PlantNode(RunnableNode):
             self.refuse("malformed", str(exc))
             return
         guard = self.input_guards[COMMANDS]
-        if self.sub_cmd.get_publisher_count() != guard.count:
-            self.check_graph()  # a commander came or went: refuse from its first message on
+        refresh_guard(self, guard, self.sub_cmd.get_publisher_count())  # a second commander: refused from its first
         if guard.foreign:
             self.refuse("foreign publisher", guard.describe())
             return
@@ -343,7 +339,7 @@ class PlantNode(RunnableNode):
 
     def publish_loop_topics(self) -> None:
         """/clock (lockstep), joint_states and joint_accelerations of the current sample (again, on a resend)."""
-        if self.pub_clock is not None:
+        if self.pub_clock is not None and self.listened["clock"]():  # sim-time followers: viewers, a recorder
             self._send("clock", self.pub_clock, self.clock_msg)
         self._send("joint_states", self.pub_js, self.out_js.msg)
         self._send("joint_accelerations", self.pub_acc, self.out_acc.msg)

@@ -76,11 +76,11 @@ def test_running_into_a_singularity_raises_with_the_time():
 
 
 def test_bad_commands_and_configs_are_refused():
+    """Commands are checked where they enter (plant_node's parsing: names, sizes, finiteness); a NaN that got
+    past a caller still stops the integrator instead of propagating."""
     p = make()
-    with pytest.raises(ValueError, match="tau_cmd"):
+    with pytest.raises(ValueError, match="'tau' contains NaN"):
         p.step(np.array([np.nan, 0.0, 0.0]))
-    with pytest.raises(ValueError, match="tau_cmd"):
-        p.step(np.array([1.0, 2.0]))
     with pytest.raises(ValueError, match="must divide"):
         PlantConfig(control_period=1e-3, physics_dt=3e-4)
     with pytest.raises(ParamError, match=r"'plant_node.torque_limit' = 0.0 is below its minimum"):

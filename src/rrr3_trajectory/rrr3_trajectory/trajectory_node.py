@@ -19,6 +19,7 @@ from pathlib import Path
 import numpy as np
 from geometry_msgs.msg import PoseStamped
 from rclpy.qos import DurabilityPolicy, QoSProfile, ReliabilityPolicy
+from rrr3_ros.graph import refresh_guard
 from rrr3_ros.loop_protocol import InputLedger, PublisherGuard, SetpointSchedule
 from rrr3_ros.messages import JointPointOut, PoseOut, stamp_ns
 from rrr3_ros.node_main import RunnableNode, run_node
@@ -68,15 +69,9 @@ class TrajectoryNode(RunnableNode):
             f"min singularity measures {self.traj.measures.parallel.min():.3f} (parallel), "
             f"{self.traj.measures.serial.min():.3f} (serial)")
 
-    def check_graph(self) -> None:
-        names = [f"{i.node_namespace.rstrip('/')}/{i.node_name}" for i in self.get_publishers_info_by_topic(SAMPLES)]
-        if self.guard.update(names, self.sub_js.get_publisher_count()) and self.guard.foreign:
-            self.get_logger().error(self.guard.describe())
-
     def on_sample(self, msg: JointState) -> None:
         stamp = stamp_ns(msg)
-        if self.sub_js.get_publisher_count() != self.guard.count:
-            self.check_graph()
+        refresh_guard(self, self.guard, self.sub_js.get_publisher_count())
         if self.guard.foreign:
             self.ledger.refuse(SAMPLES, "foreign publisher")
             return
@@ -107,9 +102,10 @@ class TrajectoryNode(RunnableNode):
             one = self.traj.sample(t)
             q, qd, qdd, pose = one.q, one.qd, one.qdd, one.pose
         self.pub_sp.publish(self.out_sp.fill(ns, q, qd, qdd))
-        self.pub_pose.publish(self.out_pose.fill(ns, pose))
         self.published["/joint_setpoint"] += 1
-        self.published["/desired_pose"] += 1
+        if self.pub_pose.get_subscription_count():  # for analysis and viewers: sent when someone listens
+            self.pub_pose.publish(self.out_pose.fill(ns, pose))
+            self.published["/desired_pose"] += 1
         if not self.announced and self.traj.done(t):
             self.announced = True
             self.pub_done.publish(Bool(data=True))
