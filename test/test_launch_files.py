@@ -24,7 +24,7 @@ from rclpy.executors import SingleThreadedExecutor
 from rclpy.node import Node
 from rclpy.qos import QoSProfile, ReliabilityPolicy
 from rrr3_bringup.analysis import compare, load_run
-from rrr3_bringup.launch_plan import ARGUMENTS, PATH_END, loop_launch
+from rrr3_bringup.launch_plan import ARGUMENTS, PATH_END, VIEWER, loop_launch
 from rrr3_bringup.matrix import config_dir
 from rrr3_bringup.offline import Scenario, load_scenario, run_offline
 from rrr3_ros.launch import find_executable, isolated_env
@@ -139,6 +139,21 @@ def test_launch_files_are_installed_and_declare_the_plan_arguments():
     assert "ARGUMENTS.items()" in text and "loop_launch(" in text
     assert (LAUNCH_DIR / "own_controller.launch.py").is_file()
     assert PATH_END == ARGUMENTS["duration"][0]
+
+
+def test_viewer_adds_rviz_with_the_installed_view_and_a_world_frame(tmp_path):
+    """viewer:=true: RViz on the installed view (frame world, the mechanism markers and both poses) and a
+    static transform that makes frame world known to TF. Started for real only on a full ROS install."""
+    assert not loop_launch({}, tmp_path).viewer
+    assert loop_launch({"viewer": "true"}, tmp_path).viewer
+    (tf_pkg, tf_exe, tf_args), (rviz_pkg, rviz_exe, rviz_args) = VIEWER
+    assert (rviz_pkg, rviz_exe) == ("rviz2", "rviz2")
+    assert (tf_pkg, tf_exe) == ("tf2_ros", "static_transform_publisher") and "world" in tf_args
+    view = LAUNCH_DIR.parent / "rviz" / "rrr3.rviz"
+    assert rviz_args[1].replace("<share>", str(LAUNCH_DIR.parent)) == str(view)
+    text = view.read_text()
+    for needle in ("Fixed Frame: world", "/mechanism_markers", "/platform_pose", "/desired_pose"):
+        assert needle in text, needle
 
 
 # --- real launches ---------------------------------------------------------------------------------

@@ -14,6 +14,7 @@ setup(
         ("share/" + package_name + "/config/paper", glob("config/paper/*.yaml")),
         ("share/" + package_name + "/config/studies", glob("config/studies/*.yaml")),
         ("share/" + package_name + "/launch", glob("launch/*.launch.py")),
+        ("share/" + package_name + "/rviz", glob("rviz/*.rviz")),
         ("bin", ["bin/rrr3"]),  # colcon puts <prefix>/bin on PATH: `rrr3` from any directory
         # The executables as plain files where ros2 run looks: their first lines handle a signal before the
         # (slow) imports; a console_scripts wrapper would first import importlib.metadata or pkg_resources.

@@ -15,13 +15,14 @@ import os
 import tempfile
 from pathlib import Path
 
+from ament_index_python.packages import get_package_share_directory
 from launch import LaunchContext, LaunchDescription
 from launch.actions import DeclareLaunchArgument, EmitEvent, LogInfo, OpaqueFunction, RegisterEventHandler
 from launch.event_handlers import OnProcessExit
 from launch.events import Shutdown
 from launch.events.process import ProcessExited
 from launch_ros.actions import Node
-from rrr3_bringup.launch_plan import ARGUMENTS, NODES, loop_launch
+from rrr3_bringup.launch_plan import ARGUMENTS, NODES, VIEWER, loop_launch
 from rrr3_ros.loop_protocol import EXIT_FAILED, EXIT_SINGULAR
 
 
@@ -46,8 +47,11 @@ def _start(context: LaunchContext) -> list:
     else:
         procs = [Node(package=NODES[n][0], executable=NODES[n][1], name=n, parameters=[str(params)], output="screen")
                  for n in plan.nodes]
+    share = get_package_share_directory("rrr3_bringup")
+    viewer = [Node(package=pkg, executable=exe, arguments=[a.replace("<share>", share) for a in args], output="log")
+              for pkg, exe, args in VIEWER] if plan.viewer else []
     return [LogInfo(msg=f"rrr3: {plan.scenario.name}, nodes {', '.join(plan.nodes)}, parameters {params}"),
-            *procs, *(RegisterEventHandler(OnProcessExit(target_action=p, on_exit=_on_exit)) for p in procs)]
+            *procs, *viewer, *(RegisterEventHandler(OnProcessExit(target_action=p, on_exit=_on_exit)) for p in procs)]
 
 
 def generate_launch_description() -> LaunchDescription:

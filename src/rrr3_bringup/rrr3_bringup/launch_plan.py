@@ -38,7 +38,12 @@ ARGUMENTS = {
     "composed": ("false", "true: all nodes in one process (rrr3_bringup loop_container), one executor"),
     "controller_node": ("true", "false: start no controller_node, for your own controller "
                         "(reads joint_states, joint_accelerations, joint_setpoint; writes joint_commands)"),
+    "viewer": ("false", "true: also RViz with share/rrr3_bringup/rviz/rrr3.rviz and a static transform world -> "
+               "rrr3_base (rviz2 and tf2_ros of a full ROS install)"),
 }
+# The viewer's processes: (package, executable, arguments); the static transform makes frame `world` known to TF.
+VIEWER = (("tf2_ros", "static_transform_publisher", ("--frame-id", "world", "--child-frame-id", "rrr3_base")),
+          ("rviz2", "rviz2", ("-d", "<share>/rviz/rrr3.rviz")))
 
 
 @dataclass(frozen=True)
@@ -50,6 +55,7 @@ class LoopLaunch:
     params_yaml: str
     params_path: Path  # where the launch writes params_yaml: beside the recording, else in the given folder
     composed: bool
+    viewer: bool = False
 
 
 def _flag(name: str, text: str) -> bool:
@@ -103,4 +109,5 @@ def loop_launch(args: dict[str, str], folder: Path) -> LoopLaunch:
         params["plant_node"]["duration"] = 0.0
     nodes = [n for n in ("recorder", "controller_node", "trajectory_node", "plant_node")
              if n in params and not (own_controller and n == "controller_node")]
-    return LoopLaunch(sc, tuple(nodes), dump_param_file(params), folder / "params.yaml", composed)
+    return LoopLaunch(sc, tuple(nodes), dump_param_file(params), folder / "params.yaml", composed,
+                      _flag("viewer", a["viewer"]))
