@@ -170,6 +170,25 @@ def _analyse(args: argparse.Namespace) -> int:
     return 1 if any(not len(r) for r in runs) else 0
 
 
+def parameter_tables() -> str:
+    """Every node's parameter table (name, default, allowed values, meaning), from the nodes' schemas."""
+    from rrr3_bag.playback_node import PlayerParams
+    from rrr3_bag.recorder_node import RecorderParams
+    from rrr3_control.controller_params import ControllerParams
+    from rrr3_ros.param_spec import markdown_table
+    from rrr3_sim.plant_params import PlantParams
+    from rrr3_trajectory.trajectory_params import TrajectoryParams
+
+    schemas = (("plant_node", PlantParams), ("controller_node", ControllerParams),
+               ("trajectory_node", TrajectoryParams), ("recorder", RecorderParams), ("playback_node", PlayerParams))
+    return "\n\n".join(markdown_table(node, schema.specs()) for node, schema in schemas) + "\n"
+
+
+def _params(_args: argparse.Namespace) -> int:
+    print(parameter_tables(), end="")
+    return 0
+
+
 def main(argv: Sequence[str] | None = None) -> int:
     parser = argparse.ArgumentParser(prog="rrr3", description=__doc__)
     sub = parser.add_subparsers(dest="command", required=True)
@@ -200,6 +219,8 @@ def main(argv: Sequence[str] | None = None) -> int:
     ana.add_argument("--out", default="results/analysis", help="results folder (default results/analysis)")
     ana.set_defaults(func=_analyse)
     register_study(sub)  # rrr3 study STUDY.yaml (rrr3_bringup.study)
+    par = sub.add_parser("params", help="print every node's parameter table (from the schemas), as docs/parameters.md")
+    par.set_defaults(func=_params)
     args = parser.parse_args(argv)
     try:
         return int(args.func(args))

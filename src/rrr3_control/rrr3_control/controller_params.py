@@ -18,7 +18,8 @@ GAIN_MAX = 1e4
 @dataclass(frozen=True)
 class ControllerParams(ParamGroup):
     joint_names: tuple[str, ...] = joint_names_param("command")
-    timing_mode: str = timing_mode_param("one command per sensor sample")
+    timing_mode: str = timing_mode_param("answer each sample in order with the setpoint of its stamp",
+                                         "answer the newest sample with the setpoint in force")
     control_period: float = param(DEFAULT_PERIOD, "control period, s (1 kHz default)", min=1e-5, max=1.0)
     mode: str = param("pid_afc", "control law: PID alone (eq. 24) or PID plus AFC (eq. 24 + 27)",
                       choices=tuple(m.value for m in Mode), read_only=False)
@@ -36,11 +37,12 @@ class ControllerParams(ParamGroup):
                                                 "(eq. 27)", length=3, min=1e-6, max=100.0, read_only=False)
     afc_filter_tau: float = param(0.0, "first-order filter on the AFC estimate Q*, s (0 = off)", min=0.0, max=10.0)
     torque_limit: float = param(100.0, "saturation of the total command per joint, N m", min=1e-6, max=1e4)
-    min_subscribers: int = param(1, "lockstep: answer no sample before joint_commands has this many readers (the "
+    min_subscribers: int = param(1, "answer no sample before joint_commands has this many readers (the "
                                  "plant, and a recorder that must not miss the first commands)", min=0, max=100)
     stats_file: str = param("", "write a JSON summary (loop timing, messages published) here at exit",
                             path="write")
-    stale_timeout: float = param(0.05, "sensor data older than this (s) stop the commands", min=1e-4, max=3600.0)
+    stale_timeout: float = param(0.05, "realtime: no sensor sample for this long (wall s) is reported as stale "
+                                 "(diagnostics ERROR)", min=1e-4, max=3600.0)
 
 
 CONTROLLER_PARAMS: tuple[ParamSpec, ...] = ControllerParams.specs()

@@ -155,9 +155,9 @@ def joint_names_param(order: str) -> Any:
     return param(["joint1", "joint2", "joint3"], f"actuated joints, in {order} order", length=3)
 
 
-def timing_mode_param(lockstep: str) -> Any:
-    """A loop node's timing_mode field; ``lockstep`` says what the node does per step of the loop."""
-    return param("lockstep", f"lockstep: {lockstep}; realtime: wall-clock timer", choices=TIMING_MODES)
+def timing_mode_param(lockstep: str, realtime: str) -> Any:
+    """A loop node's timing_mode field; what the node does per step of the loop in each mode."""
+    return param("lockstep", f"lockstep: {lockstep}; realtime: {realtime}", choices=TIMING_MODES)
 
 
 def group(cls: type[ParamGroup], label: str = "") -> Any:

@@ -89,7 +89,8 @@ class PlantParams(ParamGroup):
     joint_names: tuple[str, ...] = joint_names_param("joint_states")
     gravity: tuple[float, ...] = param([0.0, 0.0], "in-plane gravity vector, m/s^2 (paper scenarios: horizontal "
                                        "plane)", length=2, min=-100.0, max=100.0)
-    timing_mode: str = timing_mode_param("advance one period per command and own /clock")
+    timing_mode: str = timing_mode_param("integrate a period only with the command answering its sample, own /clock",
+                                         "tick on absolute wall-clock deadlines, the last command held when none came")
     control_period: float = param(DEFAULT_PERIOD, "sample/command period, s", min=1e-5, max=1.0)
     physics_dt: float = param(0.001, "RK4 physics step, s; must divide control_period", min=1e-6, max=1.0)
     torque_limit: float = param(100.0, "actuator saturation per joint, N m", min=1e-6, max=TAU_MAX)
@@ -99,9 +100,9 @@ class PlantParams(ParamGroup):
                                           choices=(-1, 1))
     singularity_margin: float = param(0.02, "stop when a singularity measure falls below this (>= 0.005: below it "
                                       "a step can cross onto another assembly mode)", min=0.005, max=0.99)
-    command_timeout: float = param(0.1, "s without a valid command before the safe state (zero torque); wall "
-                                   "time in realtime mode", min=1e-3, max=3600.0)
-    min_subscribers: int = param(1, "lockstep: joint_states readers to wait for before the first sample",
+    command_timeout: float = param(0.1, "realtime: wall s without a fresh command before SAFE_STOP (zero torque, "
+                                   "brakes on; lockstep waits instead, see peer_timeout)", min=1e-3, max=3600.0)
+    min_subscribers: int = param(1, "joint_states readers to wait for before the first sample",
                                  min=0, max=100)
     start_delay: float = param(0.5, "wall seconds to wait once the loop is wired before the first sample: every "
                                "endpoint of a slower participant (a recorder) matches, and another run already on "

@@ -35,11 +35,13 @@ PATH_KEYS = ("path", "vertices", "phi", "timing", "speed", "edge_durations", "re
 @dataclass(frozen=True)
 class TrajectoryParams(ParamGroup):
     joint_names: tuple[str, ...] = joint_names_param("setpoint")
-    timing_mode: str = timing_mode_param("one setpoint per /clock tick")
-    publish_period: float = param(DEFAULT_PERIOD, "setpoint period, s: the realtime timer's period; in lockstep "
-                                  "the look-ahead (must equal the plant's control_period)", min=1e-5, max=1.0)
+    timing_mode: str = timing_mode_param("path time = the sample's stamp (sim time)",
+                                         "path time from the first sample received")
+    publish_period: float = param(DEFAULT_PERIOD, "sample period, s: for sample k the setpoint of k+1 is sent, "
+                                  "stamped s_k + publish_period (must equal the plant's control_period)",
+                                  min=1e-5, max=1.0)
     stats_file: str = param("", "write a JSON summary (messages published) here at exit", path="write")
-    min_subscribers: int = param(1, "lockstep: publish no setpoint before joint_setpoint has this many readers "
+    min_subscribers: int = param(1, "publish no setpoint before joint_setpoint has this many readers "
                                  "(the controller, and a recorder that must not miss the first ones)", min=0,
                                  max=100)
     robot_file: str = param("", "robot YAML file; empty = the paper's robot", path="read")
