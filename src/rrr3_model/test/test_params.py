@@ -29,7 +29,7 @@ def test_paper_values():
     assert (r.platform_mass, r.platform_inertia) == (1.0, 0.1)
     assert 0.0 < r.proximal.com < r.l1 and 0.0 < r.distal.com < r.l2
     assert (r.payload_mass, r.payload_inertia) == (0.0, 0.0)
-    np.testing.assert_array_equal(r.gravity, [0.0, 0.0])  # horizontal plane by default (DESIGN.md)
+    np.testing.assert_array_equal(r.gravity, [0.0, 0.0])  # horizontal plane by default (the paper scenarios)
     assert not r.friction.any
 
 
