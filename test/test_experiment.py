@@ -219,6 +219,15 @@ def _kill_when_running(folder: Path, node: str) -> None:
         os.kill(int(pid), signal.SIGKILL)
 
 
+def test_rrr3_paper_uses_the_domain_it_is_given(ros_env, tmp_path):
+    """--domain N: every run on N (and then one at a time); the summary says so."""
+    domain = 101 if int(ros_env["ROS_DOMAIN_ID"]) != 101 else 100
+    assert cli_main(["paper", "rectangle-none-pid", "--domain", str(domain), "--duration", "0.2",
+                     "--out", str(tmp_path)]) == 0
+    summary = json.loads((tmp_path / "runs" / "rectangle-none-pid" / "summary.json").read_text())
+    assert summary["domain_id"] == domain and summary["status"] == "completed"
+
+
 def test_realtime_through_the_cli_reports_and_analyses(ros_env, tmp_path):
     """`rrr3 paper --mode realtime`: no crash, a table with the run's status, a recording analysis reads."""
     code = cli_main(["paper", "triangle-harmonic-pid_afc", "--mode", "realtime", "--duration", "1.0",

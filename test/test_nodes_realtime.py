@@ -20,7 +20,13 @@ from rrr3_bag.mcap_bag import open_recording
 from rrr3_bringup.analysis import load_run
 from rrr3_bringup.experiment import REALTIME_MIN_FRESH, run_scenario
 from rrr3_bringup.matrix import scenario
+from rrr3_bringup.offline import load_scenario, run_offline
+from rrr3_ros.messages import joint_point, joint_state
+from rrr3_ros.qos import data_qos
 from sensor_msgs.msg import JointState
+from trajectory_msgs.msg import JointTrajectory
+
+NAMES = ["joint1", "joint2", "joint3"]
 
 
 def _accounting(res) -> None:
@@ -39,6 +45,14 @@ def _accounting(res) -> None:
     assert int(same.sum()) == fresh, (int(same.sum()), fresh, stale)
     if res.status == "completed":
         assert fresh >= REALTIME_MIN_FRESH * res.n_samples and plant["safe_stops"] == 0
+    # The path starts with the plant: a sample's setpoint is the path's at t = k T (as offline), or, when the
+    # trajectory skipped that sample (newest-only in realtime), one it sent for an earlier sample.
+    offline = run_offline(load_scenario(scenario(*res.name.split("-"))), n_samples=res.n_samples)
+    exact = np.all(run.q_des == offline.q_des, axis=1)
+    assert not np.isnan(run.q_des).any(), "every sample has a setpoint in force"
+    for k in np.flatnonzero(~exact):
+        assert any(np.array_equal(run.q_des[k], offline.q_des[j]) for j in range(k)), k
+    assert exact.mean() > 0.5, exact.mean()
 
 
 @pytest.mark.parametrize("layout", ["composed", "separate"])
@@ -119,3 +133,55 @@ def test_realtime_nodes_exit_within_a_second_of_sigint(nodes) -> None:
     for proc in procs:
         assert proc.wait(5.0) == 0, proc.log_tail()
     assert time.monotonic() - t0 < 1.0
+
+
+def _manual_realtime(nodes, probe, duration: float = 0.0):
+    files = paper_files("path_triangle", "dist_none", "ctrl_pid")
+    rt = {"timing_mode": "realtime"}
+    cmd = probe.record(JointState, "joint_commands")
+    procs = {"controller": nodes.start("controller_node", files, rt),
+             "trajectory": nodes.start("trajectory_node", files, rt),
+             "plant": nodes.start("plant_node", files, {**rt, "duration": duration, "min_subscribers": 2})}
+    probe.wait_for(lambda: len(cmd.rows) > 200, 60.0, "0.2 s of commands")
+    return procs, cmd
+
+
+def test_a_killed_trajectory_does_not_stop_the_controller(nodes, probe) -> None:
+    """Realtime: SIGKILL of the trajectory: the controller goes on answering every sample with the setpoint
+    in force (the plant is not left without commands)."""
+    procs, cmd = _manual_realtime(nodes, probe)
+    procs["trajectory"].send_signal(signal.SIGKILL)
+    with probe.lock:
+        before = len(cmd.rows)
+    time.sleep(1.0)
+    with probe.lock:
+        after = len(cmd.rows)
+    assert after - before > 300, f"{after - before} commands in the second after the trajectory died"
+
+
+def test_forged_far_future_stamps_are_refused_and_the_loop_goes_on(nodes, probe) -> None:
+    """Realtime: a setpoint and a joint state stamped 1000 s ahead (from a second publisher): refused and
+    counted; the controller keeps answering the plant's samples (nothing freezes on the forged stamps)."""
+    procs, cmd = _manual_realtime(nodes, probe)
+    now = time.time_ns() + 1000 * 10**9
+    pub_sp = probe.node.create_publisher(JointTrajectory, "joint_setpoint", data_qos())
+    pub_js = probe.node.create_publisher(JointState, "joint_states", data_qos())
+    probe.wait_for(lambda: pub_sp.get_subscription_count() >= 1 and pub_js.get_subscription_count() >= 2, 10.0,
+                   "the controller to match the forger")
+    for _ in range(5):
+        pub_sp.publish(joint_point(now, NAMES, np.zeros(3), np.zeros(3), np.zeros(3)))
+        pub_js.publish(joint_state(now, NAMES, np.zeros(3), np.zeros(3), np.zeros(3)))
+        time.sleep(0.02)
+    probe.node.destroy_publisher(pub_sp)
+    probe.node.destroy_publisher(pub_js)
+    time.sleep(0.3)
+    with probe.lock:
+        before = len(cmd.rows)
+    time.sleep(1.0)
+    with probe.lock:
+        after = len(cmd.rows)
+    assert after - before > 300, f"{after - before} commands in the second after the forgery"
+    procs["controller"].send_signal(signal.SIGINT)
+    assert procs["controller"].wait(10.0) == 0
+    ledger = nodes.stats("controller_node")["ledger"]
+    assert sum(v for k, v in ledger["refused"].items() if k.startswith(("/joint_setpoint", "/joint_states"))) >= 10
