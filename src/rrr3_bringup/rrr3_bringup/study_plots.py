@@ -121,12 +121,7 @@ def curve(study: Study, df: pd.DataFrame, plot: dict[str, Any], ax: plt.Axes) ->
         if len(bad):
             ax.plot(bad, np.zeros(len(bad)), "x", color=color, transform=ax.get_xaxis_transform(), ms=6,
                     clip_on=False)
-    ax.set_xlabel(x)
-    ax.set_ylabel(y)
-    if plot.get("log_x"):
-        ax.set_xscale("log")
-    if plot.get("log_y"):
-        ax.set_yscale("log")
+    _axes(ax, plot, x, y)
     if plot.get("bound"):
         _draw_bounds(ax, study, df)
     if plot.get("delay_line"):  # |1 - exp(-j omega dt)|: what a one-sample-old estimate leaves of a sine
@@ -134,6 +129,16 @@ def curve(study: Study, df: pd.DataFrame, plot: dict[str, Any], ax: plt.Axes) ->
         ax.plot(w, 2 * np.abs(np.sin(w * 1e-3 / 2)), "k:", lw=1, label="one-sample delay, 2|sin(omega dt/2)|")
     ax.grid(alpha=0.3)
     ax.legend(fontsize=8, title="x: diverged/singular" if (~_stable(df)).any() else None, title_fontsize=7)
+
+
+def _axes(ax: plt.Axes, plot: dict[str, Any], x: str, y: str) -> None:
+    """Axis labels, and log scales where the plot asks for them."""
+    ax.set_xlabel(x)
+    ax.set_ylabel(y)
+    if plot.get("log_x"):
+        ax.set_xscale("log")
+    if plot.get("log_y"):
+        ax.set_yscale("log")
 
 
 def _grid(sub: pd.DataFrame, x: str, y: str, values: pd.Series) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
@@ -160,12 +165,7 @@ def heatmap(study: Study, df: pd.DataFrame, plot: dict[str, Any], ax: plt.Axes) 
     bad = np.argwhere(stable < 1.0)
     for iy, ix in bad:
         ax.text(xs[ix], ys[iy], "x", ha="center", va="center", color="red", fontsize=8)
-    ax.set_xlabel(x)
-    ax.set_ylabel(y)
-    if plot.get("log_x"):
-        ax.set_xscale("log")
-    if plot.get("log_y"):
-        ax.set_yscale("log")
+    _axes(ax, plot, x, y)
 
 
 def boundary(study: Study, df: pd.DataFrame, plot: dict[str, Any], ax: plt.Axes) -> None:
