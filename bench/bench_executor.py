@@ -1,134 +1,70 @@
-"""Compare run_node's executors: lockstep ping-pong rate and exit time after one signal.
+"""Why run_nodes defaults to rclpy's EventsExecutor: a JointState ping-pong between two nodes in one process,
+under each executor, side by side (a benchmark: figures, no pass/fail).
 
-Usage: ``python bench/bench_executor.py [--seconds 3] [--trials 5]``
-(after ``. scripts/env.sh``). Two processes on an isolated graph: ``ping`` publishes a counter,
-``pong`` echoes it, ``ping`` sends the next one on each echo (a sensor/command round trip).
-Then each kind's ``ping`` is stopped mid-run with SIGINT and SIGTERM ``--trials`` times; the wall
-time from signal to exit (and the exit status, -999 = still running after 5 s) is printed.
+Usage: ``python bench/bench_executor.py [--seconds 3]`` (after ``. scripts/env.sh``).
 """
 
 from __future__ import annotations
 
 import argparse
 import os
-import re
-import signal
-import subprocess
-import sys
-import tempfile
 import time
-from pathlib import Path
 
-from rrr3_ros.launch import NodeProcess, isolated_env
-from rrr3_ros.node_main import EXECUTORS, READY_TEXT, RunnableNode, run_node
-
-RATE_LINE = re.compile(r"round trips/s: ([0-9.]+)")
-
-
-class Pong(RunnableNode):
-    def __init__(self) -> None:
-        from std_msgs.msg import UInt64
-
-        super().__init__("pong")
-        self._pub = self.create_publisher(UInt64, "pong", 10)
-        self.create_subscription(UInt64, "ping", self._pub.publish, 10)
+import rclpy
+from rclpy.context import Context
+from rclpy.executors import SingleThreadedExecutor
+from rclpy.experimental import EventsExecutor
+from rrr3_ros.launch import isolated_env
+from rrr3_ros.messages import joint_state
+from rrr3_ros.qos import data_qos
+from sensor_msgs.msg import JointState
 
 
-class Ping(RunnableNode):
-    def __init__(self) -> None:
-        from std_msgs.msg import UInt64
+def round_trips(kind: str, seconds: float, domain: int) -> float:
+    """Round trips/s of ping -> pong -> ping between two nodes of one context under executor `kind`."""
+    context = Context()
+    rclpy.init(context=context, domain_id=domain)
+    try:
+        a = rclpy.create_node("bench_ping", context=context)
+        b = rclpy.create_node("bench_pong", context=context)
+        ex = EventsExecutor(context=context) if kind == "events" else SingleThreadedExecutor(context=context)
+        ex.add_node(a)
+        ex.add_node(b)
+        q = data_qos()
+        ping, pong = a.create_publisher(JointState, "ping", q), b.create_publisher(JointState, "pong", q)
+        count = [0]
+        b.create_subscription(JointState, "ping", pong.publish, q)
 
-        super().__init__("ping")
-        self._msg_type = UInt64
-        self._seconds = float(self.declare_parameter("seconds", 3.0).value)
-        self._pub = self.create_publisher(UInt64, "ping", 10)
-        self.create_subscription(UInt64, "pong", self._on_pong, 10)
-        self._start = 0.0
-        self._count = 0
-        self._timer = self.create_timer(0.05, self._kick)
+        def back(msg: JointState) -> None:
+            count[0] += 1
+            ping.publish(msg)
 
-    def _kick(self) -> None:
-        # Start once both directions are matched, otherwise the first ping is lost.
-        if self._pub.get_subscription_count() and self.count_publishers("pong"):
-            self._timer.cancel()
-            self._start = time.perf_counter()
-            self._pub.publish(self._msg_type(data=0))
-
-    def _on_pong(self, msg: object) -> None:
-        self._count += 1
-        elapsed = time.perf_counter() - self._start
-        if elapsed >= self._seconds:
-            self.get_logger().info(f"round trips/s: {self._count / elapsed:.1f}")
-            self.request_exit(0)
-            return
-        self._pub.publish(self._msg_type(data=self._count))
-
-
-def _node_argv(role: str) -> list[str]:
-    return [sys.executable, os.path.abspath(__file__), "--node", role]
-
-
-def measure_rate(kind: str, seconds: float, workdir: Path) -> float:
-    env = isolated_env() | {"RRR3_EXECUTOR": kind}
-    with (
-        NodeProcess(_node_argv("pong"), workdir / f"pong_{kind}.log", env=env) as pong,
-        NodeProcess(
-            _node_argv("ping"), workdir / f"ping_{kind}.log", env=env,
-            parameters={"seconds": seconds},
-        ) as ping,
-    ):
-        pong.wait_for_log(READY_TEXT)
-        ping.wait(timeout=seconds + 20.0)
-        match = RATE_LINE.search(ping.log_text())
-        if match is None:
-            raise RuntimeError(f"ping printed no rate:\n{ping.log_tail()}")
-        return float(match.group(1))
-
-
-def measure_exit(kind: str, sig: int, trials: int, workdir: Path) -> list[tuple[float, int]]:
-    """Signal-to-exit time of ``ping`` while it is busy round-tripping with ``pong``."""
-    results = []
-    for i in range(trials):
-        env = isolated_env() | {"RRR3_EXECUTOR": kind}
-        with (
-            NodeProcess(_node_argv("pong"), workdir / f"xpong_{kind}_{i}.log", env=env),
-            NodeProcess(
-                _node_argv("ping"), workdir / f"xping_{kind}_{i}.log", env=env,
-                parameters={"seconds": 60.0},
-            ) as ping,
-        ):
-            ping.wait_for_log(READY_TEXT)
-            time.sleep(1.0)
-            t0 = time.perf_counter()
-            ping.send_signal(sig)
-            try:
-                status = ping.wait(timeout=5.0)
-            except subprocess.TimeoutExpired:
-                status = -999  # still running after 5 s: leaving `with` escalates to SIGKILL
-            results.append((time.perf_counter() - t0, status))
-    return results
+        a.create_subscription(JointState, "pong", back, q)
+        while not (ping.get_subscription_count() and pong.get_subscription_count()):
+            ex.spin_once(timeout_sec=0.01)
+        msg = joint_state(0, ["joint1", "joint2", "joint3"], (0.1, 0.2, 0.3), (0.1, 0.2, 0.3), (0.1, 0.2, 0.3))
+        ping.publish(msg)
+        t0 = time.perf_counter()
+        while time.perf_counter() - t0 < seconds:
+            ex.spin_once(timeout_sec=0.05)
+        rate = count[0] / (time.perf_counter() - t0)
+        ex.shutdown(timeout_sec=1.0)
+        return rate
+    finally:
+        rclpy.try_shutdown(context=context)
 
 
 def main() -> None:
     parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
-    parser.add_argument("--node", choices=("ping", "pong"))
     parser.add_argument("--seconds", type=float, default=3.0)
-    parser.add_argument("--trials", type=int, default=5)
-    args, ros_args = parser.parse_known_args()
-    if args.node:
-        node_cls = Ping if args.node == "ping" else Pong
-        sys.exit(run_node(node_cls, [sys.argv[0], *ros_args]))
-    with tempfile.TemporaryDirectory(prefix="rrr3_bench_exec_") as tmp:
-        workdir = Path(tmp)
-        for kind in EXECUTORS:
-            rate = measure_rate(kind, args.seconds, workdir)
-            print(f"{kind:>6}: {rate:8.1f} round trips/s")
-            for sig in (signal.SIGINT, signal.SIGTERM):
-                res = measure_exit(kind, sig, args.trials, workdir)
-                times = ", ".join(f"{t:.3f}" for t, _ in res)
-                statuses = sorted({s for _, s in res})
-                print(f"{kind:>6}: {signal.Signals(sig).name} exit times [s] {times}; "
-                      f"statuses {statuses}")
+    args = parser.parse_args()
+    domain = int(isolated_env()["ROS_DOMAIN_ID"])
+    os.environ["ROS_AUTOMATIC_DISCOVERY_RANGE"] = "LOCALHOST"
+    print("load average at start: {:.2f} {:.2f} {:.2f}".format(*os.getloadavg()))
+    rates = {kind: round_trips(kind, args.seconds, domain) for kind in ("events", "single")}
+    for kind, rate in rates.items():
+        print(f"{kind:>7} executor, two nodes in one process: {rate:8.0f} round trips/s")
+    print(f"events / single = {rates['events'] / rates['single']:.1f}")
 
 
 if __name__ == "__main__":
