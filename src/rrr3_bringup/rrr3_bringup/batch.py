@@ -105,29 +105,36 @@ def _sense(k: int, true: np.ndarray, spec: np.ndarray, lagged: np.ndarray, line:
         out[j] = x
 
 
-@njit(cache=True, error_model="numpy")
+# Rows of a run's state `st` (N_ST, 3): the true state, the step's results, the torques and the controller's memory.
+(_THETA, _THETA_DOT, _POSE, _TH_N, _THD_N, _POSE_N, _APPLIED, _D, _QDD, _TOT, _INTEGRAL, _PREV_E, _D_STATE, _Q_FILT,
+ _LAST_DIR) = range(15)
+N_ST = 15
+
+
+@fast.kernel
 def _run(b: int, n: int, s: np.ndarray, joint: np.ndarray, parts: np.ndarray, sens: np.ndarray, consts: np.ndarray,
          theta0: np.ndarray, pose0: np.ndarray, sp_q: np.ndarray, sp_qd: np.ndarray, noise: np.ndarray,
-         logs: np.ndarray, t_log: np.ndarray, fail: np.ndarray) -> int:
-    """Close the loop of run b for n samples; returns the number of samples logged."""
-    rw = fast.rk4_workspace()
+         logs: np.ndarray, t_log: np.ndarray, fail: np.ndarray, rw: fast.RK4Work, st: np.ndarray, ch: np.ndarray,
+         lines: np.ndarray) -> int:
+    """Close the loop of run b for n samples; returns the number of samples logged.
+
+    rw, st (N_ST, 3), ch (5, 4, 3: reading, true, stage torques, lag state, measures) and the delay lines
+    (4, >= max delay, 3) are scratch that `_closed_loop` allocates once for the batch (this kernel allocates
+    nothing: fast.kernel)."""
     ws = rw[0]  # shared: after a good step it holds the legs of the new state, which the accelerometer reuses
-    theta, theta_dot, pose = theta0.copy(), np.zeros(3), pose0.copy()
-    th_n, thd_n, pose_n, meas = np.empty(3), np.empty(3), np.empty(3), np.empty(2)
-    applied, d, qdd, tot = np.zeros(3), np.empty(3), np.empty(3), np.empty(3)
-    reading = np.empty((4, 3))
-    true = np.empty((4, 3))
-    stage = np.empty((3, 3))
-    lagged = np.zeros((4, 3))
-    lagged[0] = theta0  # SensorSuite.reset: position at theta0, the rest at rest (zero)
-    max_delay = 1
-    for c in range(4):
-        max_delay = max(max_delay, int(sens[c, _DELAY]))
-    lines = np.zeros((4, max_delay, 3))
-    for slot in range(max_delay):
-        lines[0, slot] = theta0
-    integral, prev_e, d_state, q_filt = np.zeros(3), np.zeros(3), np.zeros(3), np.zeros(3)
-    last_dir = np.zeros(3)
+    st[:] = 0.0
+    theta, theta_dot, pose = st[_THETA], st[_THETA_DOT], st[_POSE]
+    th_n, thd_n, pose_n = st[_TH_N], st[_THD_N], st[_POSE_N]
+    applied, d, qdd, tot = st[_APPLIED], st[_D], st[_QDD], st[_TOT]
+    integral, prev_e, d_state, q_filt, last_dir = st[_INTEGRAL], st[_PREV_E], st[_D_STATE], st[_Q_FILT], st[_LAST_DIR]
+    reading, true, stage, lagged, meas = ch[0], ch[1], ch[2], ch[3], ch[4, 0]
+    lagged[:] = 0.0
+    lines[:] = 0.0
+    for j in range(3):  # element by element: copying a whole array may allocate (not in a fast.kernel)
+        theta[j], pose[j] = theta0[j], pose0[j]
+        lagged[0, j] = theta0[j]  # SensorSuite.reset: position at theta0, the rest at rest (zero)
+        for slot in range(lines.shape[1]):
+            lines[0, slot, j] = theta0[j]
     period, h, substeps, margin = s[_PERIOD], s[_H], int(s[_SUBSTEPS]), s[_MARGIN]
     for k in range(n):
         t = k * period  # Plant: steps * control_period, never accumulated
@@ -193,7 +200,8 @@ def _run(b: int, n: int, s: np.ndarray, joint: np.ndarray, parts: np.ndarray, se
             if status != fast.OK:
                 fail[0], fail[1], fail[2], fail[3] = status, meas[0], meas[1], t0
                 return k + 1
-            theta[:], theta_dot[:], pose[:] = th_n, thd_n, pose_n
+            for j in range(3):
+                theta[j], theta_dot[j], pose[j] = th_n[j], thd_n[j], pose_n[j]
     return n
 
 
@@ -201,9 +209,14 @@ def _run(b: int, n: int, s: np.ndarray, joint: np.ndarray, parts: np.ndarray, se
 def _closed_loop(n: np.ndarray, s: np.ndarray, joint: np.ndarray, parts: np.ndarray, sens: np.ndarray,
                  consts: np.ndarray, theta0: np.ndarray, pose0: np.ndarray, sp_q: np.ndarray, sp_qd: np.ndarray,
                  noise: np.ndarray, logs: np.ndarray, t_log: np.ndarray, last: np.ndarray, fail: np.ndarray) -> None:
+    max_delay = 1
+    for b in range(n.shape[0]):
+        for c in range(4):
+            max_delay = max(max_delay, int(sens[b, c, _DELAY]))
+    rw, st, ch, lines = fast.rk4_workspace(), np.empty((N_ST, 3)), np.empty((5, 4, 3)), np.empty((4, max_delay, 3))
     for b in range(n.shape[0]):
         last[b] = _run(b, n[b], s[b], joint[b], parts[b], sens[b], consts[b], theta0[b], pose0[b], sp_q[b], sp_qd[b],
-                       noise[b], logs, t_log, fail[b])
+                       noise[b], logs, t_log, fail[b], rw, st, ch, lines)
 
 
 @dataclass(frozen=True)

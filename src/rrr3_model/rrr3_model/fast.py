@@ -61,16 +61,33 @@ _PARALLEL_TOL = 1e-12  # jacobians._PARALLEL_TOL: below this parallel measure A 
 _JACOBI_TOL, _JACOBI_SWEEPS = 1e-10, 30
 
 
-def _jit(func: Callable, inline: str = "never") -> Callable:
+def _jit(func: Callable, inline: str = "never", refcounts: bool = True) -> Callable:
     """njit with the on-disk cache (module docstring); if no cache directory is writable, numba refuses
     cache=True at decoration, so compile in every process instead of failing the import."""
+    options: dict[str, object] = {"error_model": "numpy", "inline": inline}
+    if not refcounts:
+        options["_nrt"] = False  # `kernel`'s docstring
     try:
-        return njit(cache=True, error_model="numpy", inline=inline)(func)
+        return njit(cache=True, **options)(func)
     except RuntimeError:  # "cannot cache function ...: no locator available for file ..."
         # Raised here, not at the decorator: one location, so the warning filter shows it once for all kernels.
         warnings.warn("rrr3_model.fast: no writable numba cache directory; the kernels compile in every process "
                       "(set NUMBA_CACHE_DIR to a writable directory to keep the compiled code)", stacklevel=1)
-        return njit(error_model="numpy", inline=inline)(func)
+        return njit(**options)(func)
+
+
+def kernel(func: Callable) -> Callable:
+    """_jit without numba's reference counting, for the functions that only read and write arrays they are given.
+
+    Why: numba increments and decrements the reference count of every array argument (and of every array of a
+    workspace tuple) at the entry and the exits of a compiled function, atomic operations of a few ns each; its
+    pruning pass removes the pairs only where the function has a single exit, and these kernels return a status
+    code from many places. That bookkeeping took 58% of the batched loop's compiled time (perf, bench_offline).
+    The caller holds every array for the duration of the call, so the counts are not needed here. numba's
+    `_nrt=False` (the NRT-free mode of its own test suite) leaves them out; an allocation inside such a function
+    is a compile error, so nothing can rely on the missing counts. Public for rrr3_bringup.batch's loop.
+    """
+    return _jit(func, refcounts=False)
 
 
 def _jit_inline(func: Callable) -> Callable:
@@ -165,7 +182,7 @@ def _lu_solve3(lu: np.ndarray, piv: np.ndarray, x: np.ndarray) -> None:
         x[i] /= lu[i, i]
 
 
-@_jit
+@kernel
 def _singular_value_ratio(m: np.ndarray) -> float:
     """sigma_min / sigma_max of a 3x3 matrix (overwritten) by one-sided Jacobi: rotate columns until orthogonal."""
     for _ in range(_JACOBI_SWEEPS):
@@ -238,7 +255,7 @@ def _scaled_parallel_jacobian(p: np.ndarray, d: np.ndarray, b: np.ndarray, m: np
         m[i, 2] = (b[i, 0] * d[i, 1] - b[i, 1] * d[i, 0]) / p[_L2] * (1.0 / p[_L3])
 
 
-@_jit
+@kernel
 def _factor_parallel_jacobian(p: np.ndarray, d: np.ndarray, b: np.ndarray, lu: np.ndarray, piv: np.ndarray,
                               scratch: np.ndarray) -> bool:
     """LU of A into lu, piv; False where jacobians.check_parallel refuses A (parallel measure < _PARALLEL_TOL).
@@ -260,7 +277,7 @@ def _factor_parallel_jacobian(p: np.ndarray, d: np.ndarray, b: np.ndarray, lu: n
     return _singular_value_ratio(scratch) >= _PARALLEL_TOL
 
 
-@_jit
+@kernel
 def _forward_kinematics(p: np.ndarray, theta: np.ndarray, guess: np.ndarray, pose: np.ndarray, ws: Work) -> int:
     """Branch-tracking FK into `pose`: Newton on 1/2 (|d_i|^2 - l2^2) = 0 from `guess` (kinematics._newton_pose)."""
     a, d, b, jac, piv, f = ws[0], ws[1], ws[2], ws[3], ws[4], ws[14]
@@ -286,7 +303,7 @@ def _forward_kinematics(p: np.ndarray, theta: np.ndarray, guess: np.ndarray, pos
     return FK_DIVERGED
 
 
-@_jit
+@kernel
 def _task_velocity(p: np.ndarray, theta: np.ndarray, theta_dot: np.ndarray, pose: np.ndarray,
                    xd: np.ndarray, ws: Work) -> int:
     """xdot = A^-1 B thetadot (jacobians.task_velocity) into `xd`."""
@@ -329,7 +346,7 @@ def _add_body(p: np.ndarray, j: int, w: np.ndarray, vx: np.ndarray, vy: np.ndarr
             m[r, c] += inertia * w[r] * w[c] + mass * (vx[r] * vx[c] + vy[r] * vy[c])
 
 
-@_jit
+@kernel
 def _forward_dynamics(p: np.ndarray, theta: np.ndarray, theta_dot: np.ndarray, tau: np.ndarray, pose: np.ndarray,
                       out: np.ndarray, ws: Work) -> int:
     """thetaddot = M^-1 (tau + tau_f - C thetadot - G) (eq. 22-23) into `out`; dynamics._rates/_assemble in loops."""
@@ -337,7 +354,7 @@ def _forward_dynamics(p: np.ndarray, theta: np.ndarray, theta_dot: np.ndarray, t
     return _dynamics_from_legs(p, theta_dot, tau, out, ws)
 
 
-@_jit
+@kernel
 def _dynamics_from_legs(p: np.ndarray, theta_dot: np.ndarray, tau: np.ndarray, out: np.ndarray, ws: Work) -> int:
     """`_forward_dynamics` with the leg vectors a, d, b of the state already in ws[0:3]: `_forward_kinematics`
     leaves them there at the pose it returns, so the integrator does not recompute their 8 sines and cosines."""
@@ -464,7 +481,7 @@ def _det3(m: np.ndarray) -> float:
             + m[0, 2] * (m[1, 0] * m[2, 1] - m[1, 1] * m[2, 0]))
 
 
-@_jit
+@kernel
 def _parallel_measure(m: np.ndarray, margin: float) -> float:
     """sigma_min / sigma_max of the scaled A in `m` (overwritten), or the lower bound |det| / |m|_F^3 when that
     already clears `margin` (sigma_1 sigma_2 sigma_3 = |det|, sigma_max <= |m|_F): Jacobi only near the margin."""
@@ -488,7 +505,7 @@ def rk4_workspace() -> RK4Work:
             np.empty(3))
 
 
-@_jit
+@kernel
 def rk4_into(p: np.ndarray, theta: np.ndarray, theta_dot: np.ndarray, pose: np.ndarray, tau: np.ndarray,
              dt: float, margin: float, rw: RK4Work, th_n: np.ndarray, thd_n: np.ndarray, pose_n: np.ndarray,
              measures: np.ndarray) -> int:
