@@ -1,9 +1,9 @@
 """Bare two-process lockstep ping-pong with the rrr3 suite's messages, for bench_lockstep.py.
 
 ``python bench/pingpong_nodes.py {ping,pong} --set {pair,plant} [--ros-args ...]``. Both nodes run
-under ``rrr3_ros.node_main.run_node``, the suite's spin_once loop, with its executor choice
-($RRR3_EXECUTOR, default the SingleThreadedExecutor). Messages are built once and only their
-stamps change, so the rate is transport + executor:
+under ``rrr3_ros.node_main.run_node``, the suite's spin loop, executor and transport settings (the
+EventsExecutor; on a localhost graph Fast DDS's shared memory alone). Messages are built once and only
+their stamps change, so the rate is transport + executor:
 
 * ``pair``: ping sends one JointState like ``joint_states`` (3 names, position/velocity/effort);
   pong answers each with one JointState like ``joint_commands`` (3 names, effort).

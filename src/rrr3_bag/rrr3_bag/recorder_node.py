@@ -39,6 +39,7 @@ stops recording and exits 1, leaving the chunks already written recoverable the 
 from __future__ import annotations
 
 import importlib
+import math
 import sys
 import time
 from dataclasses import dataclass, field
@@ -50,7 +51,7 @@ from rclpy.node import Node
 from rclpy.qos import QoSProfile
 from rclpy.subscription import Subscription
 from rclpy.topic_or_service_is_hidden import topic_or_service_is_hidden
-from rrr3_ros.node_main import EXIT_CALLBACK_ERROR, RunnableNode, run_node
+from rrr3_ros.node_main import EXIT_CALLBACK_ERROR, RunnableNode, run_node, spare_time
 from rrr3_ros.param_spec import ParamGroup, ParamSpec, param
 from rrr3_ros.params import declare_params
 from rrr3_ros.qos import adapt_request_to_offers
@@ -94,7 +95,7 @@ class RecorderParams(ParamGroup):
     flush_period_s: float = param(FLUSH_PERIOD_S, "max age of the open chunk [s]", min=0.01, max=60.0)
     chunk_size: int = param(CHUNK_SIZE, "max chunk size [bytes]", min=1, max=1 << 30)
     discovery_period_s: float = param(0.5, "graph check while topics are missing [s]", min=0.01, max=60.0)
-    drain_period_s: float = param(0.005, "how often queued messages are taken [s]", min=0.0005, max=1.0)
+    drain_period_s: float = param(0.005, "how often queued messages are taken [s]", min=0.0001, max=1.0)
     queue_depth: int = param(QUEUE_DEPTH, "keep-last history of each subscription", min=1, max=10_000_000)
     custom_data: tuple[str, ...] = string_list("key=value entries for the rosbag2 metadata")
     publish_time: str = param("source", "publish time: the DDS source stamp, or the log time", choices=PUBLISH_TIMES)
@@ -225,11 +226,15 @@ class RecorderNode(RunnableNode):
         self._subs[name] = self._reader.create_subscription(msg_type, name, _never_called, qos, raw=True)
         self.get_logger().info(f"recording {name} [{type_name}]")
 
-    def _take(self, topic: str, sub: Subscription, limit: int) -> int:
-        """Record up to ``limit`` messages queued on ``topic``; how many were taken."""
+    def _take(self, topic: str, sub: Subscription, limit: int, until: float = math.inf) -> int:
+        """Record up to ``limit`` messages queued on ``topic``, stopping at monotonic time ``until``; how many
+        were taken."""
         session = self._session
+        bounded = until != math.inf
         with sub.handle:
             for taken in range(limit):
+                if bounded and time.monotonic() > until:
+                    return taken
                 item = sub.handle.take_message(sub.msg_type, True)
                 if item is None:
                     return taken
@@ -247,14 +252,29 @@ class RecorderNode(RunnableNode):
                 f"not recording messages on {topic} above max_message_size {self._session.max_message_size} "
                 f"bytes (got {size}); they are counted")
 
-    def _drain(self, until_empty: bool = False) -> int:
-        """Take what is queued (one history's worth per topic, or all at shutdown); stop on a write error."""
+    def on_idle(self, until: float) -> None:
+        """In a process whose loop keeps deadlines: drain in the slack the loop offers."""
+        self._drain(until=until)
+
+    def _drain(self, until_empty: bool = False, until: float | None = None) -> int:
+        """Take what is queued (one history's worth per topic, or all at shutdown); stop on a write error.
+
+        Within the time the process can spare (``until``, else node_main.spare_time: in a realtime loop
+        composed with this recorder, the slack after the period's answer and before the next tick): what
+        does not fit stays queued in the subscriptions' histories for the next drain."""
         if self._session.writer.closed:
             return 0
+        if until_empty:
+            until = math.inf
+        elif until is None:
+            spare = spare_time()
+            if spare <= 0.0:
+                return 0
+            until = time.monotonic() + spare
         total = 0
         try:
             for topic, sub in list(self._subs.items()):
-                while (n := self._take(topic, sub, self._depth)) == self._depth and until_empty:
+                while (n := self._take(topic, sub, self._depth, until)) == self._depth and until_empty:
                     total += n
                 total += n
             self._session.writer.flush_if_due()

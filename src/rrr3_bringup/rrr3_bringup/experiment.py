@@ -19,6 +19,7 @@ Each run leaves a folder: `run.mcap`, `params.yaml` (the exact parameters of eve
 
 from __future__ import annotations
 
+import functools
 import json
 import os
 import random
@@ -51,7 +52,16 @@ _SPECS = {"plant_node": PLANT_PARAMS, "controller_node": CONTROLLER_PARAMS, "tra
 _PACKAGES = {"plant_node": "rrr3_sim", "controller_node": "rrr3_control", "trajectory_node": "rrr3_trajectory"}
 # Wall seconds the plant waits once wired: every endpoint of the graph matches, and a foreign participant on
 # the domain (another run) is discovered before the first sample, so a busy domain is refused at the start.
-START_DELAY = {"composed": 0.3, "separate": 1.0}
+# Composed, the process's participant has been announcing itself since before its nodes were built (the
+# plant's construction alone takes most of a second), so a short wait for a stable graph is enough.
+START_DELAY = {"composed": 0.1, "separate": 1.0}
+# Realtime: the plant's tick loop (composed: the whole loop's thread) runs SCHED_FIFO at this priority when
+# the OS allows it, so other processes cannot delay a tick. Composed, the recorder drains in the slack of
+# each period (node_main's on_idle), its timer only a fallback (a period prime to the plant's, so that it
+# cannot lock onto the part of the period that is never spare), and closes small chunks (a flush of 20 ms
+# of messages fits in the slack; one of 0.5 s would take milliseconds).
+REALTIME_PRIORITY = 20
+REALTIME_RECORDER = {"drain_period_s": 0.0047, "flush_period_s": 0.02}
 REALTIME_MIN_FRESH = 0.99
 REALTIME_MAX_MISSED = 0.01
 _domains_in_use: set[int] = set()
@@ -105,6 +115,25 @@ def used_parameters(scenario: Scenario, overrides: dict[str, dict[str, Any]]) ->
     return out
 
 
+@functools.cache
+def realtime_priority_allowed() -> bool:
+    """Whether this process may run a thread SCHED_FIFO (root or CAP_SYS_NICE, and nothing refusing it), tried
+    on a short-lived thread of its own (scheduling is per thread, so nothing else changes)."""
+    allowed: list[bool] = []
+
+    def probe() -> None:
+        try:
+            os.sched_setscheduler(0, os.SCHED_FIFO, os.sched_param(1))
+            allowed.append(True)
+        except (OSError, AttributeError):
+            allowed.append(False)
+
+    thread = threading.Thread(target=probe, name="rrr3-sched-probe")
+    thread.start()
+    thread.join()
+    return allowed == [True]
+
+
 def run_parameters(scenario: Scenario, mode: str, n_samples: int, folder: Path, layout: str,
                    record: Path | None) -> dict[str, dict[str, Any]]:
     """The parameters of every node of one run, recorder included when `record` is a path."""
@@ -118,6 +147,8 @@ def run_parameters(scenario: Scenario, mode: str, n_samples: int, folder: Path, 
         "controller_node": {"timing_mode": mode, "stats_file": stats["controller_node"], "min_subscribers": readers},
         "trajectory_node": {"timing_mode": mode, "stats_file": stats["trajectory_node"], "min_subscribers": readers},
     }
+    if mode == "realtime" and realtime_priority_allowed():
+        overrides["plant_node"]["realtime_priority"] = REALTIME_PRIORITY
     params: dict[str, dict[str, Any]] = used_parameters(scenario, overrides)
     if record is not None:
         custom = {"rrr3.mode": mode, "rrr3.control_period": repr(period), "rrr3.n_samples": str(n_samples),
@@ -125,6 +156,7 @@ def run_parameters(scenario: Scenario, mode: str, n_samples: int, folder: Path, 
         params["recorder"] = {
             "output": str(record), "topics": list(RECORD_TOPICS), "overwrite": True,
             "custom_data": [f"{k}={v}" for k, v in custom.items()],
+            **(REALTIME_RECORDER if mode == "realtime" else {}),
         }
     return params
 

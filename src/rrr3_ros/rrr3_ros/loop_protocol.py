@@ -275,6 +275,10 @@ class RealtimePlantGate:
         self.pending[stamp] = effort
         return Verdict.ACCEPTED
 
+    def holds(self, stamp: int) -> bool:
+        """Whether the command answering sample `stamp` came and waits for the tick closing its period."""
+        return stamp in self.pending
+
     def _published_once(self, stamp: int) -> bool:
         """Whether `stamp` is a recent sample stamp, or older than the window kept."""
         return not self.published_stamps or stamp < self.published_stamps[0] or stamp in self.published_stamps
@@ -457,17 +461,22 @@ class SampleMatcher(Generic[T]):
 class SetpointSchedule:
     """Trajectory side: which setpoints to publish for each sample it sees.
 
-    For sample k it publishes the setpoint for k+1, so that it is on the wire before that sample (the
-    controller then never waits for it), and the setpoint for k itself when that was not sent yet (the
-    first sample) or when sample k came again (a resend: its setpoint may have been the lost message).
-    Path time: lockstep t = s_k (sim time from 0, as offline); realtime t = s_k - s_0 of the first sample seen.
+    For sample k it publishes the setpoints up to k + `ahead` not sent yet, so that they are on the wire
+    before their samples (the controller then never waits for the trajectory), and the setpoint for k itself
+    when that was not sent yet (the first sample) or when sample k came again (a resend: its setpoint, or
+    those ahead of it, may have been the lost message). `ahead` stays within the controller's window
+    (SampleMatcher's `lead`). Path time: lockstep t = s_k (sim time from 0, as offline); realtime
+    t = s_k - s_0 of the first sample seen.
     """
 
-    def __init__(self, period_ns: int, lockstep: bool) -> None:
+    def __init__(self, period_ns: int, lockstep: bool, ahead: int = 1) -> None:
+        if ahead < 1:
+            raise ValueError(f"ahead must be >= 1 period, got {ahead}")
         self.period_ns = period_ns
         self.lockstep = lockstep
+        self.ahead = ahead
         self.start_ns: int | None = None
-        self.ahead: int | None = None
+        self.sent_through: int | None = None  # the newest setpoint stamp published
         self.last_sample: int | None = None
 
     def on_sample(self, stamp: int) -> list[int]:
@@ -476,10 +485,11 @@ class SetpointSchedule:
             return []
         if self.start_ns is None:
             self.start_ns = 0 if self.lockstep else stamp
-        out = [] if stamp == self.ahead and stamp != self.last_sample else [stamp]
+        wanted = [stamp + i * self.period_ns for i in range(self.ahead + 1)]
+        resend = stamp == self.last_sample
+        out = [s for s in wanted if resend or self.sent_through is None or s > self.sent_through]
         self.last_sample = stamp
-        self.ahead = stamp + self.period_ns
-        out.append(self.ahead)
+        self.sent_through = max(wanted[-1], self.sent_through or wanted[-1])
         return out
 
     def path_time(self, stamp: int) -> float:

@@ -21,6 +21,19 @@ The contract:
 * Deadlines: a node whose ``next_deadline()`` returns a monotonic time gets ``on_deadline(now)`` called
   at that time by the spin loop itself (not by an executor timer, whose wake-up jitter is larger): the loop
   sleeps in the executor's wait until shortly before the deadline, then polls.
+* Work that may wait (a recorder's drain in the same process) asks :func:`spare_time` how long it may
+  take now: each node's ``spare_time(now)`` says what it can spare before its next deadline (a node
+  without deadlines: any), so such work never pushes a tick late nor runs ahead of the answer a tick waits for.
+  While a node keeps deadlines, the loop calls ``on_idle(until)`` of every node once per deadline, as soon
+  as some time can be spared (in a realtime loop: right after the period's answer), and sleeps with the
+  least timer slack (the kernel's default 50 us would make every wake-up that much later).
+
+Transport: on a graph limited to this host (ROS_AUTOMATIC_DISCOVERY_RANGE=LOCALHOST, no static peers, as
+the runner and the tests isolate theirs) and unless Fast DDS is configured otherwise (a profiles file or
+FASTDDS_BUILTIN_TRANSPORTS), a process uses Fast DDS's shared-memory transport alone: the default adds
+UDP beside it, and a message between processes then costs more (bench/bench_lockstep.py: the loop in
+separate processes and the bare ping-pong both run faster with SHM only). Participants with the default
+transports still discover these and exchange data with them (over shared memory).
 
 Executor: ``events`` (rclpy.experimental.EventsExecutor, the default: 6x the round trips of the
 single-threaded executor in one process) or ``single``; a node that needs the message info of a
@@ -30,13 +43,15 @@ subscription (the recorder's publish time) pins ``single``, because this EventsE
 
 from __future__ import annotations
 
+import ctypes
 import gc
+import math
 import os
 import signal
 import sys
 import time
 import traceback
-from collections.abc import Callable, Sequence
+from collections.abc import Callable, MutableMapping, Sequence
 from types import FrameType
 
 import rclpy
@@ -50,6 +65,8 @@ from rrr3_ros.rcl_params import parse_ros_args
 SPIN_PERIOD_S = 0.05
 # Before a deadline the loop stops sleeping in the wait this early and polls instead (wake-up jitter).
 DEADLINE_POLL_S = 0.0
+# on_idle is called only when at least this much time can be spared (less is not worth a call).
+IDLE_MIN_S = 0.0001
 EXECUTORS = ("events", "single")
 EXIT_OK = 0
 EXIT_CALLBACK_ERROR = 1
@@ -87,6 +104,25 @@ class RunnableNode(Node):
     def on_deadline(self, now: float) -> None:
         """Called by the spin loop at (just after) ``next_deadline()``."""
 
+    def spare_time(self, now: float) -> float:
+        """Seconds other work in this process may take from ``now`` without delaying this node (inf: any)."""
+        return math.inf
+
+    def on_idle(self, until: float) -> None:
+        """Work that may wait, to be done by monotonic time ``until`` (see the module docstring)."""
+
+
+_sparing: list[RunnableNode] = []  # the spinning nodes that can spare only some time (their own spare_time)
+
+
+def spare_time() -> float:
+    """Seconds that work which may wait can take now without delaying a node spinning in this process
+    (inf when none keeps deadlines)."""
+    if not _sparing:
+        return math.inf
+    now = time.monotonic()
+    return min(node.spare_time(now) for node in _sparing)
+
 
 class _StopRequest:
     """Set from the signal handler; read by the spin loop in the main thread."""
@@ -109,6 +145,21 @@ def _one_line(exc: BaseException) -> str:
     return f"{type(exc).__name__}: {text}" if text else type(exc).__name__
 
 
+FASTDDS_SETTINGS = ("FASTDDS_BUILTIN_TRANSPORTS", "FASTRTPS_DEFAULT_PROFILES_FILE", "FASTDDS_DEFAULT_PROFILES_FILE")
+
+
+def localhost_transport(env: MutableMapping[str, str] = os.environ) -> bool:
+    """Set Fast DDS to its shared-memory transport alone when the graph is this host's only and nothing
+    configures Fast DDS already (see the module docstring); True when it did."""
+    if env.get("ROS_AUTOMATIC_DISCOVERY_RANGE", "").strip().upper() != "LOCALHOST" or env.get("ROS_STATIC_PEERS"):
+        return False
+    if env.get("RMW_IMPLEMENTATION", "rmw_fastrtps_cpp") != "rmw_fastrtps_cpp" or any(
+            k in env for k in FASTDDS_SETTINGS):
+        return False
+    env["FASTDDS_BUILTIN_TRANSPORTS"] = "SHM"
+    return True
+
+
 def make_executor(kind: str) -> Executor:
     """A new executor of ``kind`` ('events' or 'single')."""
     if kind == "single":
@@ -128,16 +179,34 @@ def _requested(nodes: Sequence[Node]) -> int | None:
     return None
 
 
+def _overrides(nodes: Sequence[Node], hook: str) -> list[RunnableNode]:
+    return [n for n in nodes if isinstance(n, RunnableNode)
+            and getattr(type(n), hook) is not getattr(RunnableNode, hook)]
+
+
+def _tight_timer_slack() -> None:
+    """Let this thread's timed waits end on time (Linux PR_SET_TIMERSLACK; SCHED_FIFO threads have none)."""
+    try:
+        ctypes.CDLL(None).prctl(29, 1, 0, 0, 0)  # PR_SET_TIMERSLACK, 1 ns
+    except (OSError, AttributeError):  # not Linux: the default slack stays
+        pass
+
+
 def _spin_until_stopped(executor: Executor, nodes: Sequence[Node], stop: _StopRequest) -> None:
-    timed = [n for n in nodes
-             if isinstance(n, RunnableNode) and type(n).next_deadline is not RunnableNode.next_deadline]
+    timed = _overrides(nodes, "next_deadline")
+    idle = _overrides(nodes, "on_idle")
     context = nodes[0].context
+    _sparing[:] = _overrides(nodes, "spare_time")
+    if timed:
+        _tight_timer_slack()
+    idled_for: float | None = None  # the deadline whose slack on_idle has had
     spins = 0
     while stop.signal_name is None and _requested(nodes) is None:
         spins += 1
         if spins % 256 == 0 and not context.ok():  # someone shut rclpy down (rare: checked now and then)
             return
         timeout = SPIN_PERIOD_S
+        nearest = math.inf
         for node in timed:
             deadline = node.next_deadline()
             if deadline is None:
@@ -148,8 +217,17 @@ def _spin_until_stopped(executor: Executor, nodes: Sequence[Node], stop: _StopRe
                 deadline = node.next_deadline()
                 if deadline is None:
                     continue
+            nearest = min(nearest, deadline)
             remaining = deadline - time.monotonic()
             timeout = min(timeout, max(0.0, remaining - DEADLINE_POLL_S))
+        if idle and nearest != idled_for and nearest != math.inf:
+            spare = spare_time()
+            if spare >= IDLE_MIN_S:
+                idled_for = nearest
+                until = time.monotonic() + spare
+                for node in idle:
+                    node.on_idle(until)
+                continue  # the deadline may be nearer now than the timeout computed before
         executor.spin_once(timeout_sec=timeout)
 
 
@@ -183,6 +261,7 @@ def run_nodes(make_nodes: Sequence[Callable[[], Node]], args: list[str] | None =
     try:
         # rcl's own parse error names a file and a line only; this one names the parameter, first.
         parse_ros_args(args if args is not None else sys.argv)
+        localhost_transport()  # read by Fast DDS when rclpy.init creates the participant
         rclpy.init(args=args, signal_handler_options=SignalHandlerOptions.NO)
         spinner = make_executor(executor)
         for make in make_nodes:
@@ -204,6 +283,7 @@ def run_nodes(make_nodes: Sequence[Callable[[], Node]], args: list[str] | None =
     except Exception:
         traceback.print_exc()
         code = EXIT_CALLBACK_ERROR
+    _sparing.clear()  # the deadlines are over: the shutdown hooks take what they need
     # Stopping now: a second signal must not kill the clean-up half way (rclpy's shutdown restores the
     # default handlers, under which a SIGINT 0.1 s later ended the process with status -2).
     signal.signal(signal.SIGINT, signal.SIG_IGN)

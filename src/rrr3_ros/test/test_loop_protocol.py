@@ -189,6 +189,22 @@ def test_setpoint_schedule_streams_one_ahead_and_repeats_on_resend():
     assert r.path_time(10**12 + 5 * T) == pytest.approx(0.005)
 
 
+def test_setpoint_schedule_runs_ahead():
+    """Three periods ahead: each setpoint once, before its sample; a resend repeats the sample's and those
+    ahead of it; a sample skipped in realtime leaves no hole."""
+    s = SetpointSchedule(T, lockstep=True, ahead=3)
+    assert s.on_sample(0) == [0, T, 2 * T, 3 * T]
+    assert s.on_sample(T) == [4 * T]
+    assert s.on_sample(T) == [T, 2 * T, 3 * T, 4 * T]
+    assert s.on_sample(2 * T) == [5 * T]
+    r = SetpointSchedule(T, lockstep=False, ahead=3)
+    r.on_sample(0)
+    assert r.on_sample(T) == [4 * T]
+    assert r.on_sample(6 * T) == [6 * T, 7 * T, 8 * T, 9 * T]  # 4T and 5T went out already; 6T onwards are new
+    with pytest.raises(ValueError, match="ahead"):
+        SetpointSchedule(T, lockstep=True, ahead=0)
+
+
 def test_tick_stats_summary():
     st = TickStats(0.001)
     t = 0.0

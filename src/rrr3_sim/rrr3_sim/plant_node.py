@@ -70,6 +70,7 @@ COMMANDS = "/joint_commands"
 RT_MIN_FRESH = 0.99
 RT_MIN_RATE = 0.97
 RT_MAX_MISSED = 0.01
+SPARE_GUARD = 0.2  # of a period: work that may wait ends this long before a realtime tick
 
 
 class PlantNode(RunnableNode):
@@ -124,6 +125,7 @@ class PlantNode(RunnableNode):
                                                 q if self.lockstep else data_qos(1))
         self.k = 0  # index of the current sample (published, its period open)
         self.sample: PlantSample | None = None
+        self.sample_due = self.truth_due = False  # analysis topics of the sample / of the closed period not sent yet
         self.held = np.zeros(3)  # realtime: the torque applied until a fresh command replaces it
         self.wired_since: float | None = None
         self.wiring: tuple[int, ...] = ()  # the graph as last seen while waiting to start
@@ -195,6 +197,8 @@ class PlantNode(RunnableNode):
             if self.lockstep and self.run.state is RunState.RUNNING:
                 self.watchdog.answered()
                 self.close_period(np.array(effort))
+            elif not self.lockstep:
+                self.publish_analysis()  # the sample is answered: its analysis topics may go now
 
     # --- start --------------------------------------------------------------------------------
     def watch(self) -> None:
@@ -228,9 +232,11 @@ class PlantNode(RunnableNode):
                      + "; ".join(foreign))
             return
         self.run.to(RunState.RUNNING, "loop wired")
-        self.wall_start = now
+        # s_0 and the first deadline from one instant (the graph checks above took a while since `now`), so
+        # that stamps and deadlines agree and the controller's stamp-based latency is the real one.
+        now = time.monotonic()
         self.start_ns = 0 if self.lockstep else self.get_clock().now().nanoseconds
-        self.start_wall = now
+        self.wall_start = self.start_wall = now
         self.get_logger().info(f"loop wired: sample 0 at stamp {self.start_ns} ns")
         self.timeout.started(now)
         self.publish_sample()
@@ -254,17 +260,29 @@ class PlantNode(RunnableNode):
             self.end(RunState.SINGULAR, f"simulation stopped: {exc}")
             return False
         if self.listened["joint_states_true"]():
-            self._send("joint_states_true", self.pub_true,
-                       self.out_true.fill(stamp, sample.true_position, sample.true_velocity, self.plant.applied))
+            self.out_true.fill(stamp, sample.true_position, sample.true_velocity, self.plant.applied)
+            self.truth_due = True
         if self.last_k is not None and self.k >= self.last_k:
+            self.publish_analysis()
             self.end(RunState.DONE, f"duration reached: {self.k + 1} samples")
             return False
         self.k += 1
-        self.publish_sample()
+        self.publish_sample()  # the peers' next sample first: the controller works on it while the truth goes out
         return True
 
     def next_deadline(self) -> float | None:
         return self.deadline
+
+    def spare_time(self, now: float) -> float:
+        """Realtime: how long other work in this process (a recorder's drain) may take now. Nothing while the
+        controller works on this period's sample (its answer comes first), else what is left before the
+        tick less a guard. Lockstep: any (there is no deadline)."""
+        if self.deadline is None:
+            return math.inf
+        left = self.deadline - now
+        if left > 0.5 * self.period and not self.rt_gate.holds(self.stamp(self.k)):
+            return 0.0
+        return max(0.0, left - SPARE_GUARD * self.period)
 
     def on_deadline(self, now: float) -> None:
         """Realtime tick closing the period of sample k with the command answering s_k if it came in time;
@@ -274,6 +292,7 @@ class PlantNode(RunnableNode):
         missed = int(late // self.period)
         self.ticks.tick(now, late, missed)
         for _ in range(1 + missed):
+            self.publish_analysis()  # of the sample whose period closes now, if no answer let it out yet
             effort = self.rt_gate.take(self.stamp(self.k))
             if effort is not None:
                 self.fresh += 1
@@ -318,7 +337,9 @@ class PlantNode(RunnableNode):
         return self.start_ns + k * self.period_ns
 
     def publish_sample(self) -> None:
-        """Read the sensors for sample k and publish it; analysis-only topics go to listeners only."""
+        """Read the sensors for sample k and publish it. The analysis-only topics follow (publish_analysis):
+        lockstep at once; realtime once the sample is answered (or at the next tick), so that nothing comes
+        between the sample and its answer in a composed process."""
         s = self.plant.sample()
         self.sample = s
         ns = self.stamp(self.k)
@@ -328,6 +349,21 @@ class PlantNode(RunnableNode):
         (self.lock_gate if self.lockstep else self.rt_gate).published(ns)
         self.publish_loop_topics()
         self.watchdog.sent(time.monotonic())
+        self.sample_due = True
+        if self.lockstep:
+            self.publish_analysis()
+
+    def publish_analysis(self) -> None:
+        """To listeners only: the truth of the period closed last, then the pose, disturbance and markers of
+        the current sample (each once)."""
+        if self.truth_due:
+            self.truth_due = False
+            self._send("joint_states_true", self.pub_true, self.out_true.msg)
+        if not self.sample_due:
+            return
+        self.sample_due = False
+        s, ns = self.sample, self.stamp(self.k)
+        assert s is not None
         if self.listened["platform_pose"]():
             self._send("platform_pose", self.pub_pose, self.out_pose.fill(ns, s.pose))
         if self.listened["disturbance"]():
@@ -338,11 +374,12 @@ class PlantNode(RunnableNode):
                 ns, robot.base_joints, elbows(robot, s.true_position), platform_joints(robot, s.pose)))
 
     def publish_loop_topics(self) -> None:
-        """/clock (lockstep), joint_states and joint_accelerations of the current sample (again, on a resend)."""
+        """/clock (lockstep), joint_accelerations and joint_states of the current sample (again, on a resend).
+        joint_states last: it completes the controller's sample, and the trajectory's work on it comes after."""
         if self.pub_clock is not None and self.listened["clock"]():  # sim-time followers: viewers, a recorder
             self._send("clock", self.pub_clock, self.clock_msg)
-        self._send("joint_states", self.pub_js, self.out_js.msg)
         self._send("joint_accelerations", self.pub_acc, self.out_acc.msg)
+        self._send("joint_states", self.pub_js, self.out_js.msg)
 
     # --- diagnostics and summary ------------------------------------------------------------------
     def loop_values(self) -> dict[str, object]:

@@ -3,8 +3,9 @@
 Subscribes to `joint_states` for its stamps only; publishes `joint_setpoint` (trajectory_msgs/JointTrajectory
 with one point: positions, velocities, accelerations), `desired_pose` (geometry_msgs/PoseStamped) and, once
 the path is complete, `trajectory_done` (std_msgs/Bool true, transient local, so a late listener sees it).
-For sample k it sends the setpoint for k+1, stamped s_k + T, so that it is on the wire before that sample
-(rrr3_ros.loop_protocol.SetpointSchedule). Path time: lockstep t = s_k (sim time, as the offline runner);
+For sample k it sends the setpoint for k+3, stamped s_k + 3T, so that it is on the wire well before that
+sample (rrr3_ros.loop_protocol.SetpointSchedule): in separate processes the controller then never waits for
+this node, whose own round trip is as long as the loop's. Path time: lockstep t = s_k (sim time, as the offline runner);
 realtime t = s_k - s_0, from the first sample it receives: the path starts when the plant starts.
 Setpoints are computed in blocks by the vectorised generator, the same call as the offline runner makes.
 An unreachable or near-singular path is refused at start-up (exit status 2, the reason on stderr).
@@ -34,6 +35,7 @@ from rrr3_trajectory.setpoints import JointSetpoints
 from rrr3_trajectory.trajectory_params import TrajectoryParams, trajectory_setup
 
 BLOCK = 1000  # setpoints computed per vectorised call
+AHEAD = 3  # periods the setpoints run ahead of the samples (the controller accepts up to its lead, 4)
 SAMPLES = "/joint_states"
 
 
@@ -47,7 +49,7 @@ class TrajectoryNode(RunnableNode):
         self.min_subscribers = p.min_subscribers
         self.lockstep = p.timing_mode == "lockstep"
         self.period_ns = seconds_to_ns(p.publish_period)
-        self.schedule = SetpointSchedule(self.period_ns, self.lockstep)
+        self.schedule = SetpointSchedule(self.period_ns, self.lockstep, AHEAD)
         self.ledger = InputLedger()
         self.guard = PublisherGuard(SAMPLES, self.ledger)
         q = data_qos()
