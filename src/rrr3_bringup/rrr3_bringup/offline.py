@@ -114,8 +114,9 @@ def run_offline(setup: ScenarioSetup, n_samples: int | None = None,
     # Setpoints for every sample in one vectorised call, at the times trajectory_node reads from the
     # /clock stamps (t_k = k * period, through the nanosecond wire format).
     sps = setup.trajectory.sample_many(np.array([wire_time(k * period) for k in range(n)]))
-    # Rows as references, stacked once at the end: every array logged is fresh per sample.
-    rows: list[tuple[np.ndarray, ...]] = []
+    # Each sample's arrays copied into its row at once, while in cache: stacking 11 lists of n small arrays
+    # at the end cost 4 us per sample, twice this.
+    logs = np.empty((n, len(_SAMPLED) * 3))
     t: list[float] = []
     status, message = "completed", ""
     for k in range(n):
@@ -128,12 +129,13 @@ def run_offline(setup: ScenarioSetup, n_samples: int | None = None,
         except SingularityError as exc:
             status, message = "singular", str(exc)
         # plant.applied: the command as saturated and held over [t_k, t_k+1), set before integrating
-        rows.append((s.position, s.velocity, s.effort, s.acceleration, s.pose, out.tau_cmd, s.disturbance,
-                     out.q_star, s.true_position, s.true_velocity, plant.applied))
+        np.concatenate((s.position, s.velocity, s.effort, s.acceleration, s.pose, out.tau_cmd, s.disturbance,
+                        out.q_star, s.true_position, s.true_velocity, plant.applied), out=logs[k])
         if status != "completed":
             break
     last = len(t)
-    logged = {key: np.array(col).reshape(last, 3) for key, col in zip(_SAMPLED, zip(*rows, strict=True), strict=True)}
+    rows = logs[:last].reshape(last, len(_SAMPLED), 3)
+    logged = {key: np.ascontiguousarray(rows[:, i]) for i, key in enumerate(_SAMPLED)}
     return RunData(name=setup.scenario.name, t=np.array(t), status=status, message=message,
                    q_des=sps.q[:last].copy(), qd_des=sps.qd[:last].copy(), pose_des=sps.pose[:last].copy(), **logged)
 

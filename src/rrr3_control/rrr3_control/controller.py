@@ -128,7 +128,13 @@ class JointController:
         self._pid = PID(config.gains, config.dt, n)
         self._afc = AFC(config.inertia_estimate, config.dt, config.afc_filter_tau, n)
         self._mode = config.mode
-        self._last_direction = np.zeros(n)
+        # s_{k-1}, None while no joint saturated (the PID's cue to skip the gate); limit as a float for the check
+        self._last_direction: FloatArray | None = None
+        self._limit = None if config.torque_limit is None else float(config.torque_limit)
+        self._none_saturated = np.zeros(n, dtype=bool)
+        self._none_saturated.setflags(write=False)
+        self._zeros = np.zeros(n)
+        self._zeros.setflags(write=False)
 
     @property
     def config(self) -> ControllerConfig:
@@ -153,7 +159,7 @@ class JointController:
         """Back to the state after construction (mode kept)."""
         self._pid.reset()
         self._afc.reset()
-        self._last_direction = np.zeros(self._n)
+        self._last_direction = None
 
     def step(self, setpoint: JointSetpoint, measurement: JointMeasurement) -> ControlOutput:
         """One control period: the saturated torque command and its parts."""
@@ -163,18 +169,22 @@ class JointController:
         if self._mode is Mode.PID_AFC:
             q_star = self._afc.estimate(measurement.tau, measurement.qdd)
             total = u_pid + q_star
+            q_star.setflags(write=False)
         else:
-            q_star = np.zeros(self._n)
+            q_star = self._zeros
             total = u_pid.copy()
-        limit = self._config.torque_limit
-        if limit is None:
-            direction = np.zeros(self._n)
-            tau_cmd = total
+        limit = self._limit
+        # Checked on Python floats (a third of numpy's reductions' cost): most periods saturate nothing.
+        # `<=` sends a NaN maximum to the general branch.
+        if limit is None or max(map(abs, total.tolist())) <= limit:
+            self._last_direction = None
+            tau_cmd, saturated = total, self._none_saturated
         else:
             direction = np.where(np.abs(total) > limit, np.sign(total), 0.0)
-            tau_cmd = np.clip(total, -limit, limit)
-        self._last_direction = direction
-        saturated = direction != 0.0
-        for arr in (tau_cmd, u_pid, q_star, saturated):
-            arr.setflags(write=False)
+            tau_cmd = np.minimum(np.maximum(total, -limit), limit)  # np.clip's arithmetic without its wrapper
+            self._last_direction = direction
+            saturated = direction != 0.0
+            saturated.setflags(write=False)
+        tau_cmd.setflags(write=False)
+        u_pid.setflags(write=False)
         return ControlOutput(tau_cmd, u_pid, q_star, saturated)

@@ -136,14 +136,15 @@ Work = tuple  # the scratch arrays of `_workspace`
 
 @_jit
 def _workspace() -> Work:
-    """Scratch arrays of the helpers below, allocated once per kernel call and shared by them."""
-    return (
-        np.empty((3, 2)), np.empty((3, 2)), np.empty((3, 2)),  # a_i, d_i, b_i
-        np.empty((3, 3)), np.empty(3, np.int64),  # LU factors of A (or of M, the Newton Jacobian), pivots
-        np.empty((3, 3)), np.empty((3, 2, 3)), np.empty((3, 3)),  # J = A^-1 B, Rel_i, beta rows
-        np.empty((2, 3)), np.empty((3, 3)), np.empty((3, 3)),  # v rows of a distal link's T_j, M, friction rows
-        np.empty(3), np.empty((3, 2)), np.empty(3), np.empty(3),  # xdot, d_dot_i, Jdot thetadot, rhs / residual
-    )
+    """Scratch arrays of the helpers below, allocated once per kernel call (or once per Stepper) and shared by them.
+
+    Five arrays whose rows the kernels name (a call from Python unboxes each array of a tuple: 15 of them
+    cost 0.6 us more per call than these five):
+      legs (4, 3, 2): a_i, d_i, b_i, d_dot_i;  mats (5, 3, 3): LU factors of A (or of M, the Newton Jacobian),
+      J = A^-1 B, beta rows, M, friction rows;  rel (3, 2, 3): Rel_i;
+      vecs (5, 3): xdot, Jdot thetadot, rhs / residual, the v_x and v_y rows of a distal link's T_j;  pivots (3,).
+    """
+    return np.empty((4, 3, 2)), np.empty((5, 3, 3)), np.empty((3, 2, 3)), np.empty((5, 3)), np.empty(3, np.int64)
 
 
 @_jit_inline
@@ -280,7 +281,8 @@ def _factor_parallel_jacobian(p: np.ndarray, d: np.ndarray, b: np.ndarray, lu: n
 @kernel
 def _forward_kinematics(p: np.ndarray, theta: np.ndarray, guess: np.ndarray, pose: np.ndarray, ws: Work) -> int:
     """Branch-tracking FK into `pose`: Newton on 1/2 (|d_i|^2 - l2^2) = 0 from `guess` (kinematics._newton_pose)."""
-    a, d, b, jac, piv, f = ws[0], ws[1], ws[2], ws[3], ws[4], ws[14]
+    legs, mats, _, vecs, piv = ws
+    a, d, b, jac, f = legs[0], legs[1], legs[2], mats[0], vecs[2]
     for k in range(3):
         pose[k] = guess[k]
     _proximal(p, theta, a)
@@ -307,7 +309,8 @@ def _forward_kinematics(p: np.ndarray, theta: np.ndarray, guess: np.ndarray, pos
 def _task_velocity(p: np.ndarray, theta: np.ndarray, theta_dot: np.ndarray, pose: np.ndarray,
                    xd: np.ndarray, ws: Work) -> int:
     """xdot = A^-1 B thetadot (jacobians.task_velocity) into `xd`."""
-    a, d, b, am, piv, scratch = ws[0], ws[1], ws[2], ws[3], ws[4], ws[9]
+    legs, mats, _, _, piv = ws
+    a, d, b, am, scratch = legs[0], legs[1], legs[2], mats[0], mats[3]
     _legs(p, theta, pose, a, d, b)
     if not _factor_parallel_jacobian(p, d, b, am, piv, scratch):
         return PARALLEL_SINGULAR
@@ -350,15 +353,19 @@ def _add_body(p: np.ndarray, j: int, w: np.ndarray, vx: np.ndarray, vy: np.ndarr
 def _forward_dynamics(p: np.ndarray, theta: np.ndarray, theta_dot: np.ndarray, tau: np.ndarray, pose: np.ndarray,
                       out: np.ndarray, ws: Work) -> int:
     """thetaddot = M^-1 (tau + tau_f - C thetadot - G) (eq. 22-23) into `out`; dynamics._rates/_assemble in loops."""
-    _legs(p, theta, pose, ws[0], ws[1], ws[2])
+    legs = ws[0]
+    _legs(p, theta, pose, legs[0], legs[1], legs[2])
     return _dynamics_from_legs(p, theta_dot, tau, out, ws)
 
 
 @kernel
 def _dynamics_from_legs(p: np.ndarray, theta_dot: np.ndarray, tau: np.ndarray, out: np.ndarray, ws: Work) -> int:
-    """`_forward_dynamics` with the leg vectors a, d, b of the state already in ws[0:3]: `_forward_kinematics`
+    """`_forward_dynamics` with the leg vectors a, d, b of the state already in ws: `_forward_kinematics`
     leaves them there at the pose it returns, so the integrator does not recompute their 8 sines and cosines."""
-    a, d, b, lu, piv, jm, rel, beta, vrows, m, rows, xd, dd, q, rhs = ws
+    legs, mats, rel, vecs, piv = ws
+    a, d, b, dd = legs[0], legs[1], legs[2], legs[3]
+    lu, jm, beta, m, rows = mats[0], mats[1], mats[2], mats[3], mats[4]
+    xd, q, rhs, vx, vy = vecs[0], vecs[1], vecs[2], vecs[3], vecs[4]
     if not _factor_parallel_jacobian(p, d, b, lu, piv, m):  # m is scratch until M is summed
         return PARALLEL_SINGULAR
     # J = A^-1 B (xdot = J thetadot), column j solves A x = bd_j e_j.
@@ -412,17 +419,17 @@ def _dynamics_from_legs(p: np.ndarray, theta_dot: np.ndarray, tau: np.ndarray, o
         # Rel_dot_i thetadot = (Jdot thetadot)[:2] + phidot E b_dot_i + (Jdot thetadot)[2] E b_i + theta_i_dot^2 a_i.
         w2 = theta_dot[i] ** 2
         for j in range(3):
-            vrows[0, j] = -cd * d[i, 1] * beta[i, j]
-            vrows[1, j] = cd * d[i, 0] * beta[i, j]
-        vrows[0, i] -= a[i, 1]
-        vrows[1, i] += a[i, 0]
+            vx[j] = -cd * d[i, 1] * beta[i, j]
+            vy[j] = cd * d[i, 0] * beta[i, j]
+        vx[i] -= a[i, 1]
+        vy[i] += a[i, 0]
         rdx = q[0] - xd[2] * xd[2] * b[i, 0] - b[i, 1] * q[2] + w2 * a[i, 0]
         rdy = q[1] - xd[2] * xd[2] * b[i, 1] + b[i, 0] * q[2] + w2 * a[i, 1]
         beta_ddot = (-d[i, 1] * rdx + d[i, 0] * rdy) / l2sq  # omega row of Tdot, times thetadot
         beta_dot = (-d[i, 1] * dd[i, 0] + d[i, 0] * dd[i, 1]) / l2sq
         tdx = -w2 * a[i, 0] - cd * d[i, 1] * beta_ddot - cd * dd[i, 1] * beta_dot
         tdy = -w2 * a[i, 1] + cd * d[i, 0] * beta_ddot + cd * dd[i, 0] * beta_dot
-        _add_body(p, 3 + i, beta[i], vrows[0], vrows[1], beta_ddot, tdx, tdy, m, rhs)
+        _add_body(p, 3 + i, beta[i], vx, vy, beta_ddot, tdx, tdy, m, rhs)
     # Platform: T_j = [J_2; J_0; J_1], Tdot_j thetadot = Jdot thetadot.
     _add_body(p, 6, jm[2], jm[0], jm[1], q[2], q[0], q[1], m, rhs)
     m[1, 0], m[2, 0], m[2, 1] = m[0, 1], m[0, 2], m[1, 2]
@@ -463,16 +470,15 @@ def forward_dynamics_kernel(p: np.ndarray, theta: np.ndarray, theta_dot: np.ndar
     return OK, -1
 
 
-@_jit
-def forward_dynamics_state_kernel(p: np.ndarray, theta: np.ndarray, theta_dot: np.ndarray, tau: np.ndarray,
-                                  pose: np.ndarray) -> tuple[int, np.ndarray]:
-    """(status, thetaddot) of one state, arrays (3,): `forward_dynamics_kernel` without the batch's reshaping."""
-    out = np.empty(3)
+@kernel
+def forward_dynamics_checked(p: np.ndarray, theta: np.ndarray, theta_dot: np.ndarray, tau: np.ndarray,
+                             pose: np.ndarray, out: np.ndarray, ws: Work) -> int:
+    """thetaddot of one state (arrays (3,)) into `out`, BAD_STATE where an input is NaN or inf."""
     for j in range(3):
         if not (math.isfinite(theta[j]) and math.isfinite(theta_dot[j]) and math.isfinite(tau[j])
                 and math.isfinite(pose[j])):
-            return BAD_STATE, out
-    return _forward_dynamics(p, theta, theta_dot, tau, pose, out, _workspace()), out
+            return BAD_STATE
+    return _forward_dynamics(p, theta, theta_dot, tau, pose, out, ws)
 
 
 @_jit_inline
@@ -500,9 +506,8 @@ RK4Work = tuple  # the scratch arrays of `rk4_workspace`
 @_jit
 def rk4_workspace() -> RK4Work:
     """Everything `rk4_into` writes besides its outputs, allocated once for many steps."""
-    # _workspace, xdot, k_s = (thetadot, thetaddot) of stage s, stage theta, thetadot, pose guess, pose
-    return (_workspace(), np.empty(3), np.zeros((4, 3)), np.zeros((4, 3)), np.empty(3), np.empty(3), np.empty(3),
-            np.empty(3))
+    # _workspace; rows xdot, stage theta, thetadot, pose guess, pose; k_s = (thetadot, thetaddot) of stage s
+    return _workspace(), np.empty((5, 3)), np.zeros((4, 3)), np.zeros((4, 3))
 
 
 @kernel
@@ -519,7 +524,8 @@ def rk4_into(p: np.ndarray, theta: np.ndarray, theta_dot: np.ndarray, pose: np.n
         for r in range(3):
             if not math.isfinite(tau[r, j]):
                 return BAD_TORQUE
-    ws, xd, kv, ka, th, thd, guess, pose_s = rw
+    ws, vecs, kv, ka = rw
+    xd, th, thd, guess, pose_s = vecs[0], vecs[1], vecs[2], vecs[3], vecs[4]
     status = _task_velocity(p, theta, theta_dot, pose, xd, ws)
     if status != OK:
         return status
@@ -549,7 +555,8 @@ def rk4_into(p: np.ndarray, theta: np.ndarray, theta_dot: np.ndarray, pose: np.n
     if status != OK:
         return status
     # jacobians.singularity_measures: A scaled to unit distal rows and rotation column / l3; min |B_ii| / (l1 l2).
-    a, d, b, am = ws[0], ws[1], ws[2], ws[3]  # the legs at (th_n, pose_n), left by _forward_kinematics
+    legs, mats = ws[0], ws[1]
+    a, d, b, am = legs[0], legs[1], legs[2], mats[0]  # the legs at (th_n, pose_n), left by _forward_kinematics
     _scaled_parallel_jacobian(p, d, b, am)
     serial = math.inf
     for i in range(3):
@@ -642,32 +649,61 @@ def integration_error(status: int, t: float, dt: float, parallel: float, serial:
     return SingularityError(_MESSAGES[status])
 
 
-def rk4_step(robot: RobotParams, t: float, theta: np.ndarray, theta_dot: np.ndarray, pose: np.ndarray,
-             tau: np.ndarray, dt: float, margin: float) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
-    """(theta, theta_dot, pose) one RK4 step after t; tau from `stage_torques`. Errors as integrate.rk4_step's."""
-    status, th, thd, ps, par, ser = rk4_step_kernel(
-        robot_constants(robot), _state_vector("theta", theta), _state_vector("theta_dot", theta_dot),
-        _state_vector("pose", pose), tau, float(dt), float(margin),
-    )
-    if status == OK:
-        return th, thd, ps
+def _step_error(status: int, t: float, theta: np.ndarray, theta_dot: np.ndarray, pose: np.ndarray, tau: np.ndarray,
+                dt: float, parallel: float, serial: float, margin: float) -> Exception:
+    """The error integrate.rk4_step raises for a failed `rk4_into` status."""
     if status == BAD_STATE:
         state = {"theta": theta, "theta_dot": theta_dot, "pose": pose}
         name = next(n for n, v in state.items() if not np.all(np.isfinite(v)))
-        raise ValueError(f"'{name}' contains NaN or infinite values: {state[name]!r}")
+        return ValueError(f"'{name}' contains NaN or infinite values: {state[name]!r}")
     if status == BAD_TORQUE:
-        raise ValueError(f"'tau' contains NaN or infinite values: {tau!r}")
-    raise integration_error(status, t, dt, par, ser, margin)
+        return ValueError(f"'tau' contains NaN or infinite values: {tau!r}")
+    return integration_error(status, t, dt, parallel, serial, margin)
 
 
-def forward_dynamics_state(robot: RobotParams, theta: np.ndarray, theta_dot: np.ndarray, tau: np.ndarray,
-                           pose: np.ndarray) -> np.ndarray:
-    """thetaddot (3,) of one state given as float64 arrays (3,), as `forward_dynamics` computes it, for the plant's
-    accelerometer every sample (the general wrapper's broadcasting costs more than the kernel)."""
-    status, out = forward_dynamics_state_kernel(robot_constants(robot), theta, theta_dot, tau, pose)
-    if status == OK:
+def rk4_step(robot: RobotParams, t: float, theta: np.ndarray, theta_dot: np.ndarray, pose: np.ndarray,
+             tau: np.ndarray, dt: float, margin: float) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+    """(theta, theta_dot, pose) one RK4 step after t; tau from `stage_torques`. Errors as integrate.rk4_step's."""
+    theta, theta_dot, pose = (_state_vector(n, v) for n, v in (("theta", theta), ("theta_dot", theta_dot),
+                                                                ("pose", pose)))
+    status, th, thd, ps, par, ser = rk4_step_kernel(robot_constants(robot), theta, theta_dot, pose, tau, float(dt),
+                                                    float(margin))
+    if status != OK:
+        raise _step_error(status, t, theta, theta_dot, pose, tau, dt, par, ser, margin)
+    return th, thd, ps
+
+
+class Stepper:
+    """`rk4_step` and the forward dynamics of one state, with their scratch allocated once, for a caller that
+    steps one state every sample (the plant: twice per control period, millions of times in a study).
+
+    Why: the module's wrappers allocate the scratch in compiled code and return arrays built there, which costs
+    more than the arithmetic (bench/bench_model.py prints both). Same kernels, same results bit for bit. The
+    arguments are the kernels' contract, not checked: robot constants from `robot_constants`, float64 arrays of
+    shape (3,) (the stage torques (3, 3)). One instance per plant: its scratch is not to be shared between threads.
+    """
+
+    def __init__(self) -> None:
+        self._rw = rk4_workspace()
+        self._measures = np.empty(2)
+
+    def rk4_step(self, p: np.ndarray, t: float, theta: np.ndarray, theta_dot: np.ndarray, pose: np.ndarray,
+                 tau: np.ndarray, dt: float, margin: float) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+        """`rk4_step` (fresh arrays, the same errors) for the robot packed in `p`."""
+        th, thd, ps, m = np.empty(3), np.empty(3), np.empty(3), self._measures
+        status = rk4_into(p, theta, theta_dot, pose, tau, dt, margin, self._rw, th, thd, ps, m)
+        if status != OK:
+            raise _step_error(status, t, theta, theta_dot, pose, tau, dt, m[0], m[1], margin)
+        return th, thd, ps
+
+    def forward_dynamics(self, robot: RobotParams, p: np.ndarray, theta: np.ndarray, theta_dot: np.ndarray,
+                         tau: np.ndarray, pose: np.ndarray) -> np.ndarray:
+        """thetaddot (3,), a fresh array, as `forward_dynamics` computes it (and with its errors) for `robot`,
+        packed in `p`."""
+        out = np.empty(3)
+        if forward_dynamics_checked(p, theta, theta_dot, tau, pose, out, self._rw[0]) != OK:
+            return forward_dynamics(robot, theta, theta_dot, tau, pose)  # raises the general path's error
         return out
-    return forward_dynamics(robot, theta, theta_dot, tau, pose)  # raises the general path's error
 
 
 def forward_dynamics(robot: RobotParams, theta: np.ndarray, theta_dot: np.ndarray, tau: np.ndarray,

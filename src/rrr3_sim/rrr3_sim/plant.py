@@ -99,23 +99,32 @@ class Plant:
         self._loaded = [(c.time, robot.with_payload(c.mass, c.inertia))
                         for c in sorted(config.payload_changes, key=lambda p: p.time)]
         check_margin(config.singularity_margin)  # `step` calls the kernel without integrate.rk4_step's checks
-        # One backend for the integrator and the accelerometer's dynamics, chosen once, by the configuration.
+        # One backend for the integrator and the accelerometer's dynamics, chosen once, by the configuration;
+        # the numba one through a Stepper (its scratch allocated once: the per-call wrappers cost more than the step).
         self.backend = resolve_backend(config.backend)
+        self._stepper = _fast().Stepper() if self.backend == "numba" else None
+        self._substeps = config.substeps
         pose = np.asarray(config.initial_pose, dtype=float)
         theta = inverse_kinematics(robot, pose, config.working_mode)
-        self.robot = self._robot_at(0.0)
+        self.robot = robot
+        self._p = _fast().robot_constants(robot) if self._stepper is not None else None
+        if self._loaded:
+            self._load(0.0)
         self.state: State = make_state(self.robot, 0.0, theta, np.zeros(3), pose)
         self.applied = np.zeros(3)  # actuator torque held since the last command
         self.steps = 0
         self.sensors.reset({"position": theta, "velocity": np.zeros(3), "effort": np.zeros(3),
                             "acceleration": np.zeros(3)})
 
-    def _robot_at(self, t: float) -> RobotParams:
+    def _load(self, t: float) -> None:
+        """`robot` (and its constants packed for the kernels) as loaded at time t."""
         robot = self._base_robot
         for time, loaded in self._loaded:
             if time <= t:
                 robot = loaded
-        return robot
+        if robot is not self.robot:
+            self.robot = robot
+            self._p = _fast().robot_constants(robot) if self._stepper is not None else None
 
     @property
     def time(self) -> float:
@@ -124,7 +133,7 @@ class Plant:
     def sample(self) -> PlantSample:
         """Read the sensors at the current time (call once per control period, before `step`)."""
         s = self.state
-        d = np.asarray(self.disturbance(s.t), dtype=float)
+        d = self.disturbance(s.t)
         qdd = self._acceleration(self.applied + d)
         true = {"position": s.theta, "velocity": s.theta_dot, "effort": self.applied, "acceleration": qdd}
         meas = self.sensors.sample(true)
@@ -136,28 +145,28 @@ class Plant:
 
     def saturate(self, tau_cmd: np.ndarray) -> np.ndarray:
         lim = self.config.torque_limit
-        return np.clip(tau_cmd, -lim, lim)
+        return np.minimum(np.maximum(tau_cmd, -lim), lim)  # np.clip's arithmetic, without its wrapper's 1 us
 
     def step(self, tau_cmd: np.ndarray) -> State:
         """Hold `tau_cmd` (float64 (3,), finite: the caller's contract, checked where it entered) saturated for
         one control period; raises SingularityError at the margin."""
         tau = self.saturate(tau_cmd)
         self.applied = tau
-        k0 = self.steps * self.config.substeps
+        k0 = self.steps * self._substeps
         h = self.config.physics_dt
         margin = self.config.singularity_margin
         theta, theta_dot, pose = self.state.theta, self.state.theta_dot, self.state.pose
-        for j in range(self.config.substeps):
+        for j in range(self._substeps):
             # Time from the step count, not by accumulation, so ROS and offline runs agree exactly.
             t0 = (k0 + j) * h
-            self.robot = self._robot_at(t0)
-            if self.backend == "numba":
+            if self._loaded:
+                self._load(t0)
+            if self._stepper is not None:
                 # integrate.rk4_step's numba path without its per-call checks (the config was checked once):
                 # the torque plus the disturbance at the RK4 stage times t0, t0 + h/2, t0 + h.
-                stages = np.empty((3, 3))
-                for r, dh in enumerate((0.0, 0.5 * h, h)):
-                    stages[r] = tau + self.disturbance(t0 + dh)
-                theta, theta_dot, pose = _fast().rk4_step(self.robot, t0, theta, theta_dot, pose, stages, h, margin)
+                stages = tau + self.disturbance.at_times((t0, t0 + 0.5 * h, t0 + h))
+                theta, theta_dot, pose = self._stepper.rk4_step(self._p, t0, theta, theta_dot, pose, stages, h,
+                                                                margin)
             else:
                 def total(t: float, _tau: np.ndarray = tau) -> np.ndarray:
                     return _tau + self.disturbance(t)
@@ -166,21 +175,25 @@ class Plant:
                 theta, theta_dot, pose = s.theta, s.theta_dot, s.pose
         self.steps += 1
         self.state = State(self.steps * self.config.control_period, theta, theta_dot, pose)
-        self.robot = self._robot_at(self.state.t)
+        if self._loaded:
+            self._load(self.state.t)
         return self.state
 
     def _acceleration(self, tau: np.ndarray) -> np.ndarray:
         """thetaddot under the total torque `tau`, by the integrator's backend."""
         s = self.state
-        if self.backend == "numba":  # the integrator's compiled dynamics: 200 us of numpy overhead saved
-            return _fast().forward_dynamics_state(self.robot, s.theta, s.theta_dot, tau, s.pose)
+        if self._stepper is not None:  # the integrator's compiled dynamics: 200 us of numpy overhead saved
+            return self._stepper.forward_dynamics(self.robot, self._p, s.theta, s.theta_dot, tau, s.pose)
         return forward_dynamics(self.robot, s.theta, s.theta_dot, tau, s.pose)
 
     def warm_up(self) -> None:
         """Throw-away calls of the integrator and the accelerometer's dynamics, so that JIT compilation
         (or loading its cache) happens here and not inside the first control period. State is untouched."""
-        rk4_step(self.robot, self.state, np.zeros(3), self.config.physics_dt, self.config.singularity_margin,
-                 self.backend)
+        s, h, margin = self.state, self.config.physics_dt, self.config.singularity_margin
+        if self._stepper is not None:
+            self._stepper.rk4_step(self._p, s.t, s.theta, s.theta_dot, s.pose, np.zeros((3, 3)), h, margin)
+        else:
+            rk4_step(self.robot, s, np.zeros(3), h, margin, self.backend)
         self._acceleration(np.zeros(3))
 
     def safe_stop(self) -> None:
@@ -196,5 +209,6 @@ class Plant:
         self.steps += 1
         self.state = State(self.steps * self.config.control_period, self.state.theta, self.state.theta_dot,
                            self.state.pose)
-        self.robot = self._robot_at(self.state.t)
+        if self._loaded:
+            self._load(self.state.t)
         return self.state

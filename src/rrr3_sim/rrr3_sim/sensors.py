@@ -67,6 +67,7 @@ class SensorChannel:
         self._n = n
         self._rng = rng
         self._a = math.exp(-dt / spec.lag_tau) if spec.lag_tau > 0.0 else 0.0
+        self._ideal = spec.ideal
         self._lagged: FloatArray | None = None
         self._history: deque[FloatArray] = deque()
 
@@ -88,6 +89,8 @@ class SensorChannel:
         """The reading for this period's true value (a fresh array: it never aliases the input or the state)."""
         spec = self._spec
         x = np.array(true_value, dtype=float)
+        if self._ideal:  # every stage off: the copy is the reading (the four checks below cost more than it)
+            return x
         if self._lagged is None:
             self.reset(x)
         if self._a > 0.0:
@@ -119,6 +122,7 @@ class SensorSuite:
             name: SensorChannel(specs.get(name, SensorSpec()), dt, n, np.random.default_rng(stream))
             for name, stream in zip(CHANNELS, streams, strict=True)
         }
+        self._ideal = all(channel.spec.ideal for channel in self._channels.values())
 
     @property
     def specs(self) -> dict[str, SensorSpec]:
@@ -132,4 +136,6 @@ class SensorSuite:
 
     def sample(self, true: Mapping[str, ArrayLike]) -> dict[str, FloatArray]:
         """Readings for all four channels from the true values (one per CHANNELS name)."""
+        if self._ideal:  # the readings are copies of the true values (SensorChannel.sample), without four calls
+            return {name: np.array(true[name], dtype=float) for name in CHANNELS}
         return {name: channel.sample(true[name]) for name, channel in self._channels.items()}
