@@ -26,27 +26,20 @@ from dataclasses import dataclass
 import numpy as np
 from numba import njit
 from rrr3_ros.timebase import wire_time
-from rrr3_sim.disturbances import (
-    CompositeDisturbance,
-    ConstantDisturbance,
-    Disturbance,
-    HarmonicDisturbance,
-    NoDisturbance,
-)
+from rrr3_sim.disturbances import TABLE_JOINTS, Disturbance, disturbance_table
 from rrr3_sim.sensors import CHANNELS
 
 from rrr3_bringup.offline import ScenarioSetup
 from rrr3_bringup.run_data import RunData
 from rrr3_model import fast
+from rrr3_sim import plant_kernels
 
 # Per-run scalars: columns of `scalars` (B, N_SCALARS).
 (_AFC, _D_MEASUREMENT, _D_FILTER_A, _INTEGRAL_LIMIT, _AFC_FILTER_A, _CTRL_LIMIT, _PLANT_LIMIT, _PERIOD, _SUBSTEPS,
  _H, _MARGIN, _PAYLOAD_TIME, _CTRL_DT) = range(13)
 N_SCALARS = 13
-# Disturbance parts (rrr3_sim.disturbances), summed in order: rows of `parts` (B, MAX_PARTS, N_PART).
-(_KIND, _VALUE, _OMEGA, _PHASE, _START, _STOP, _ON_J0) = range(7)  # _ON_J0 + j: 1 where the part acts on joint j
-N_PART = 10
-_CONSTANT, _HARMONIC = 1.0, 2.0  # _KIND; 0: an unused row
+# Disturbance parts: the rows of disturbances.disturbance_table, padded with unused rows (B, MAX_PARTS, N_PART).
+N_PART = TABLE_JOINTS + 3
 MAX_PARTS = 6
 # Per-run, per-joint values: rows of `joint` (B, N_JOINT, 3).
 _KP, _KI, _KD, _IN = range(4)
@@ -64,23 +57,6 @@ _SAMPLE_FAILED = -1  # status of a run whose accelerometer dynamics failed at a 
 def batchable(setup: ScenarioSetup) -> bool:
     """True when `run_batch` reproduces `run_offline(setup)` (at most one payload change)."""
     return len(setup.plant.config.payload_changes) <= 1
-
-
-@njit(cache=True, error_model="numpy", inline="always")
-def _disturbance(t: float, parts: np.ndarray, out: np.ndarray) -> None:
-    """CompositeDisturbance: the parts summed in order, each zero off its joints and outside start <= t < stop."""
-    for j in range(3):
-        out[j] = 0.0
-    for i in range(parts.shape[0]):
-        part = parts[i]
-        if part[_KIND] == 0.0 or not part[_START] <= t < part[_STOP]:
-            continue
-        value = part[_VALUE]
-        if part[_KIND] == _HARMONIC:
-            value = part[_VALUE] * math.sin(part[_OMEGA] * (t - part[_START]) + part[_PHASE])
-        for j in range(3):
-            if part[_ON_J0 + j] != 0.0:
-                out[j] = out[j] + value
 
 
 @njit(cache=True, error_model="numpy", inline="always")
@@ -105,29 +81,26 @@ def _sense(k: int, true: np.ndarray, spec: np.ndarray, lagged: np.ndarray, line:
         out[j] = x
 
 
-# Rows of a run's state `st` (N_ST, 3): the true state, the step's results, the torques and the controller's memory.
-(_THETA, _THETA_DOT, _POSE, _TH_N, _THD_N, _POSE_N, _APPLIED, _D, _QDD, _TOT, _INTEGRAL, _PREV_E, _D_STATE, _Q_FILT,
- _LAST_DIR) = range(15)
-N_ST = 15
+# Rows of a run's state `st` (N_ST, 3): the true state, the torques, the sensed truth and the controller's memory.
+(_THETA, _THETA_DOT, _POSE, _APPLIED, _D, _QDD, _TOT, _INTEGRAL, _PREV_E, _D_STATE, _Q_FILT, _LAST_DIR) = range(12)
+N_ST = 12
 
 
 @fast.kernel
 def _run(b: int, n: int, s: np.ndarray, joint: np.ndarray, parts: np.ndarray, sens: np.ndarray, consts: np.ndarray,
          theta0: np.ndarray, pose0: np.ndarray, sp_q: np.ndarray, sp_qd: np.ndarray, noise: np.ndarray,
          logs: np.ndarray, t_log: np.ndarray, fail: np.ndarray, rw: fast.RK4Work, st: np.ndarray, ch: np.ndarray,
-         lines: np.ndarray) -> int:
+         lines: np.ndarray, out: np.ndarray) -> int:
     """Close the loop of run b for n samples; returns the number of samples logged.
 
-    rw, st (N_ST, 3), ch (5, 4, 3: reading, true, stage torques, lag state, measures) and the delay lines
-    (4, >= max delay, 3) are scratch that `_closed_loop` allocates once for the batch (this kernel allocates
-    nothing: fast.kernel)."""
-    ws = rw[0]  # shared: after a good step it holds the legs of the new state, which the accelerometer reuses
+    rw, st (N_ST, 3), ch (4, 4, 3: reading, true, stage torques, lag state), the delay lines (4, >= max delay, 3)
+    and out (plant_kernels.N_OUT, 3) are scratch that `_closed_loop` allocates once for the batch (this kernel
+    allocates nothing: fast.kernel)."""
     st[:] = 0.0
     theta, theta_dot, pose = st[_THETA], st[_THETA_DOT], st[_POSE]
-    th_n, thd_n, pose_n = st[_TH_N], st[_THD_N], st[_POSE_N]
     applied, d, qdd, tot = st[_APPLIED], st[_D], st[_QDD], st[_TOT]
     integral, prev_e, d_state, q_filt, last_dir = st[_INTEGRAL], st[_PREV_E], st[_D_STATE], st[_Q_FILT], st[_LAST_DIR]
-    reading, true, stage, lagged, meas = ch[0], ch[1], ch[2], ch[3], ch[4, 0]
+    reading, true, stage, lagged = ch[0], ch[1], ch[2], ch[3]
     lagged[:] = 0.0
     lines[:] = 0.0
     for j in range(3):  # element by element: copying a whole array may allocate (not in a fast.kernel)
@@ -136,20 +109,18 @@ def _run(b: int, n: int, s: np.ndarray, joint: np.ndarray, parts: np.ndarray, se
         for slot in range(lines.shape[1]):
             lines[0, slot, j] = theta0[j]
     period, h, substeps, margin = s[_PERIOD], s[_H], int(s[_SUBSTEPS]), s[_MARGIN]
+    sensed = False  # d and qdd at t hold the reading the last step left (Plant.sample's cached reading)
     for k in range(n):
         t = k * period  # Plant: steps * control_period, never accumulated
-        p = consts[1] if s[_PAYLOAD_TIME] <= t else consts[0]
         # ---- Plant.sample
-        _disturbance(t, parts, d)
-        for j in range(3):
-            tot[j] = applied[j] + d[j]
-        if k == 0:
-            status = fast.forward_dynamics_into(p, theta, theta_dot, tot, pose, qdd, ws)
-        else:
-            status = fast.dynamics_from_legs(p, theta_dot, tot, qdd, ws)
-        if status != fast.OK:
-            fail[0], fail[3] = _SAMPLE_FAILED, t
-            return k
+        if not sensed:
+            plant_kernels.disturbance_into(t, parts, d)
+            for j in range(3):
+                tot[j] = applied[j] + d[j]
+            p = consts[1] if s[_PAYLOAD_TIME] <= t else consts[0]
+            if fast.forward_dynamics_into(p, theta, theta_dot, tot, pose, qdd, rw[0]) != fast.OK:
+                fail[0], fail[3] = _SAMPLE_FAILED, t
+                return k
         for j in range(3):
             true[0, j], true[1, j], true[2, j], true[3, j] = theta[j], theta_dot[j], applied[j], qdd[j]
         for c in range(4):
@@ -187,21 +158,27 @@ def _run(b: int, n: int, s: np.ndarray, joint: np.ndarray, parts: np.ndarray, se
                 logs[c, b, k, j] = reading[c, j]
             logs[4, b, k, j], logs[6, b, k, j] = pose[j], d[j]
             logs[8, b, k, j], logs[9, b, k, j] = theta[j], theta_dot[j]
-        # ---- Plant.step: the command held over the period, RK4 substeps with the disturbance at each stage
+        # ---- Plant.step: the command held over the period, RK4 substeps with the disturbance at each stage,
+        # and the next sample's reading from the last one
         k0 = k * substeps
+        t_next = (k + 1) * period
+        p_next = consts[1] if s[_PAYLOAD_TIME] <= t_next else consts[0]
         for sub in range(substeps):
             t0 = (k0 + sub) * h
             p = consts[1] if s[_PAYLOAD_TIME] <= t0 else consts[0]
-            for r, dh in enumerate((0.0, 0.5 * h, h)):
-                _disturbance(t0 + dh, parts, d)
-                for j in range(3):
-                    stage[r, j] = applied[j] + d[j]
-            status = fast.rk4_into(p, theta, theta_dot, pose, stage, h, margin, rw, th_n, thd_n, pose_n, meas)
+            # `applied` is saturated already: the kernel's saturation leaves it as it is
+            status = plant_kernels.physics_step(p, theta, theta_dot, pose, applied, s[_PLANT_LIMIT], parts, t0, h,
+                                                margin, rw, stage, out, p_next, t_next if sub == substeps - 1 else -1.0)
             if status != fast.OK:
-                fail[0], fail[1], fail[2], fail[3] = status, meas[0], meas[1], t0
+                m = out[plant_kernels.OUT_MEASURES]
+                fail[0], fail[1], fail[2], fail[3] = status, m[0], m[1], t0
                 return k + 1
             for j in range(3):
-                theta[j], theta_dot[j], pose[j] = th_n[j], thd_n[j], pose_n[j]
+                theta[j], theta_dot[j], pose[j] = out[0, j], out[1, j], out[2, j]
+        sensed = out[plant_kernels.OUT_MEASURES, plant_kernels.SENSED] == 1.0
+        if sensed:
+            for j in range(3):
+                d[j], qdd[j] = out[plant_kernels.OUT_DISTURBANCE, j], out[plant_kernels.OUT_ACCELERATION, j]
     return n
 
 
@@ -213,10 +190,11 @@ def _closed_loop(n: np.ndarray, s: np.ndarray, joint: np.ndarray, parts: np.ndar
     for b in range(n.shape[0]):
         for c in range(4):
             max_delay = max(max_delay, int(sens[b, c, _DELAY]))
-    rw, st, ch, lines = fast.rk4_workspace(), np.empty((N_ST, 3)), np.empty((5, 4, 3)), np.empty((4, max_delay, 3))
+    rw, st, ch, lines = fast.rk4_workspace(), np.empty((N_ST, 3)), np.empty((4, 4, 3)), np.empty((4, max_delay, 3))
+    out = np.empty((plant_kernels.N_OUT, 3))
     for b in range(n.shape[0]):
         last[b] = _run(b, n[b], s[b], joint[b], parts[b], sens[b], consts[b], theta0[b], pose0[b], sp_q[b], sp_qd[b],
-                       noise[b], logs, t_log, fail[b], rw, st, ch, lines)
+                       noise[b], logs, t_log, fail[b], rw, st, ch, lines, out)
 
 
 @dataclass(frozen=True)
@@ -261,20 +239,12 @@ def _setpoints(setup: ScenarioSetup, n: int) -> tuple[np.ndarray, ...]:
 
 
 def _disturbance_parts(name: str, disturbance: Disturbance) -> np.ndarray:
-    """The disturbance's parts as rows of the kernel's `parts` (a CompositeDisturbance's in its order)."""
-    flat = list(disturbance.parts) if isinstance(disturbance, CompositeDisturbance) else [disturbance]
-    flat = [d for d in flat if not isinstance(d, NoDisturbance)]
-    if len(flat) > MAX_PARTS or not all(isinstance(d, ConstantDisturbance | HarmonicDisturbance) for d in flat):
+    """The disturbance's table (disturbances.disturbance_table) padded to MAX_PARTS rows."""
+    table = disturbance_table(disturbance)
+    if table is None or len(table) > MAX_PARTS or table.shape[1] != N_PART:
         raise ValueError(f"scenario '{name}': disturbance {disturbance.describe()!r} is not one run_batch can take")
     rows = np.zeros((MAX_PARTS, N_PART))
-    for row, d in zip(rows, flat, strict=False):
-        harmonic = isinstance(d, HarmonicDisturbance)
-        row[[_KIND, _START, _STOP]] = _HARMONIC if harmonic else _CONSTANT, d.start, d.stop
-        if harmonic:
-            row[[_VALUE, _OMEGA, _PHASE]] = d.amplitude, d.omega, d.phase
-        else:
-            row[_VALUE] = d.magnitude
-        row[[_ON_J0 + j for j in d.joints]] = 1.0
+    rows[:len(table)] = table
     return rows
 
 

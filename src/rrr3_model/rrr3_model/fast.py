@@ -136,7 +136,7 @@ Work = tuple  # the scratch arrays of `_workspace`
 
 @_jit
 def _workspace() -> Work:
-    """Scratch arrays of the helpers below, allocated once per kernel call (or once per Stepper) and shared by them.
+    """Scratch arrays of the helpers below, allocated once per kernel call (or once per plant) and shared by them.
 
     Five arrays whose rows the kernels name (a call from Python unboxes each array of a tuple: 15 of them
     cost 0.6 us more per call than these five):
@@ -583,7 +583,8 @@ def rk4_step_kernel(p: np.ndarray, theta: np.ndarray, theta_dot: np.ndarray, pos
     return status, th_n, thd_n, pose_n, measures[0], measures[1]
 
 
-# Public names for compiled callers (rrr3_bringup.batch's closed loop): the same kernels, not copies.
+# Public names for compiled callers (rrr3_sim.plant_kernels, rrr3_bringup.batch): the same kernels, not copies.
+inline = _jit_inline  # the decorator of their small helpers
 workspace = _workspace
 forward_dynamics_into = _forward_dynamics
 dynamics_from_legs = _dynamics_from_legs  # ws of an `rk4_into` that returned OK holds the legs of its result
@@ -649,9 +650,9 @@ def integration_error(status: int, t: float, dt: float, parallel: float, serial:
     return SingularityError(_MESSAGES[status])
 
 
-def _step_error(status: int, t: float, theta: np.ndarray, theta_dot: np.ndarray, pose: np.ndarray, tau: np.ndarray,
+def step_error(status: int, t: float, theta: np.ndarray, theta_dot: np.ndarray, pose: np.ndarray, tau: np.ndarray,
                 dt: float, parallel: float, serial: float, margin: float) -> Exception:
-    """The error integrate.rk4_step raises for a failed `rk4_into` status."""
+    """The error integrate.rk4_step raises for a failed `rk4_into` status (tau: the stage torques)."""
     if status == BAD_STATE:
         state = {"theta": theta, "theta_dot": theta_dot, "pose": pose}
         name = next(n for n, v in state.items() if not np.all(np.isfinite(v)))
@@ -669,41 +670,8 @@ def rk4_step(robot: RobotParams, t: float, theta: np.ndarray, theta_dot: np.ndar
     status, th, thd, ps, par, ser = rk4_step_kernel(robot_constants(robot), theta, theta_dot, pose, tau, float(dt),
                                                     float(margin))
     if status != OK:
-        raise _step_error(status, t, theta, theta_dot, pose, tau, dt, par, ser, margin)
+        raise step_error(status, t, theta, theta_dot, pose, tau, dt, par, ser, margin)
     return th, thd, ps
-
-
-class Stepper:
-    """`rk4_step` and the forward dynamics of one state, with their scratch allocated once, for a caller that
-    steps one state every sample (the plant: twice per control period, millions of times in a study).
-
-    Why: the module's wrappers allocate the scratch in compiled code and return arrays built there, which costs
-    more than the arithmetic (bench/bench_model.py prints both). Same kernels, same results bit for bit. The
-    arguments are the kernels' contract, not checked: robot constants from `robot_constants`, float64 arrays of
-    shape (3,) (the stage torques (3, 3)). One instance per plant: its scratch is not to be shared between threads.
-    """
-
-    def __init__(self) -> None:
-        self._rw = rk4_workspace()
-        self._measures = np.empty(2)
-
-    def rk4_step(self, p: np.ndarray, t: float, theta: np.ndarray, theta_dot: np.ndarray, pose: np.ndarray,
-                 tau: np.ndarray, dt: float, margin: float) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
-        """`rk4_step` (fresh arrays, the same errors) for the robot packed in `p`."""
-        th, thd, ps, m = np.empty(3), np.empty(3), np.empty(3), self._measures
-        status = rk4_into(p, theta, theta_dot, pose, tau, dt, margin, self._rw, th, thd, ps, m)
-        if status != OK:
-            raise _step_error(status, t, theta, theta_dot, pose, tau, dt, m[0], m[1], margin)
-        return th, thd, ps
-
-    def forward_dynamics(self, robot: RobotParams, p: np.ndarray, theta: np.ndarray, theta_dot: np.ndarray,
-                         tau: np.ndarray, pose: np.ndarray) -> np.ndarray:
-        """thetaddot (3,), a fresh array, as `forward_dynamics` computes it (and with its errors) for `robot`,
-        packed in `p`."""
-        out = np.empty(3)
-        if forward_dynamics_checked(p, theta, theta_dot, tau, pose, out, self._rw[0]) != OK:
-            return forward_dynamics(robot, theta, theta_dot, tau, pose)  # raises the general path's error
-        return out
 
 
 def forward_dynamics(robot: RobotParams, theta: np.ndarray, theta_dot: np.ndarray, tau: np.ndarray,

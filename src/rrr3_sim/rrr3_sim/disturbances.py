@@ -155,6 +155,36 @@ class CompositeDisturbance:
         return " + ".join(part.describe() for part in self.parts)
 
 
+# A disturbance as a table for compiled code (rrr3_sim.plant_kernels.disturbance_into): one row per constant or
+# harmonic part, summed in order; columns kind, value (magnitude or amplitude), omega, phase, start, stop, and
+# from TABLE_JOINTS on, 1.0 on each joint the part acts on.
+TABLE_KIND, TABLE_VALUE, TABLE_OMEGA, TABLE_PHASE, TABLE_START, TABLE_STOP, TABLE_JOINTS = range(7)
+TABLE_CONSTANT, TABLE_HARMONIC = 1.0, 2.0  # kinds; 0.0: an unused row
+
+
+def _flat_parts(d: Disturbance) -> list[Disturbance]:
+    if isinstance(d, CompositeDisturbance):
+        return [q for part in d.parts for q in _flat_parts(part)]
+    return [] if isinstance(d, NoDisturbance) else [d]
+
+
+def disturbance_table(d: Disturbance) -> FloatArray | None:
+    """`d` as its table (above), shape (parts, TABLE_JOINTS + n); None when a part is of another kind than the
+    constant and harmonic disturbances (nested sums are flattened, no disturbance has no rows)."""
+    parts = _flat_parts(d)
+    if not all(isinstance(q, ConstantDisturbance | HarmonicDisturbance) for q in parts):
+        return None
+    table = np.zeros((len(parts), TABLE_JOINTS + d.n))
+    for row, q in zip(table, parts, strict=True):
+        row[TABLE_START], row[TABLE_STOP] = q.start, q.stop
+        if isinstance(q, HarmonicDisturbance):
+            row[[TABLE_KIND, TABLE_VALUE, TABLE_OMEGA, TABLE_PHASE]] = TABLE_HARMONIC, q.amplitude, q.omega, q.phase
+        else:
+            row[[TABLE_KIND, TABLE_VALUE]] = TABLE_CONSTANT, q.magnitude
+        row[[TABLE_JOINTS + j for j in q.joints]] = 1.0
+    return table
+
+
 _KEYS: dict[str, tuple[frozenset[str], frozenset[str]]] = {
     # type: (required keys, optional keys), "type" itself excluded
     "none": (frozenset(), frozenset()),

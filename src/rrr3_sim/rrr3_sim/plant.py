@@ -17,11 +17,19 @@ from types import ModuleType
 
 import numpy as np
 from rrr3_model.dynamics import forward_dynamics
-from rrr3_model.integrate import DEFAULT_MARGIN, State, check_margin, make_state, resolve_backend, rk4_step
+from rrr3_model.integrate import (
+    DEFAULT_MARGIN,
+    BackendError,
+    State,
+    check_margin,
+    make_state,
+    resolve_backend,
+    rk4_step,
+)
 from rrr3_model.kinematics import DEFAULT_MODE, inverse_kinematics
 from rrr3_model.params import RobotParams
 
-from rrr3_sim.disturbances import Disturbance, NoDisturbance
+from rrr3_sim.disturbances import Disturbance, NoDisturbance, disturbance_table
 from rrr3_sim.sensors import SensorSuite
 
 
@@ -86,6 +94,26 @@ def _fast() -> ModuleType:
     return fast
 
 
+@functools.cache
+def _kernels() -> ModuleType:
+    from rrr3_sim import plant_kernels
+
+    return plant_kernels
+
+
+def _backend(name: str, table: np.ndarray | None, disturbance: Disturbance) -> str:
+    """The backend of `name` for this disturbance: the compiled step evaluates the disturbance from its table."""
+    backend = resolve_backend(name)
+    if backend == "numba" and table is None:
+        if name == "numba":
+            raise BackendError(
+                f"backend 'numba' takes the constant, harmonic and summed disturbances of rrr3_sim.disturbances, "
+                f"not {disturbance!r}; use backend 'numpy'"
+            )
+        return "numpy"
+    return backend
+
+
 class Plant:
     """The robot and its sensors; `state` is the true state."""
 
@@ -99,32 +127,46 @@ class Plant:
         self._loaded = [(c.time, robot.with_payload(c.mass, c.inertia))
                         for c in sorted(config.payload_changes, key=lambda p: p.time)]
         check_margin(config.singularity_margin)  # `step` calls the kernel without integrate.rk4_step's checks
-        # One backend for the integrator and the accelerometer's dynamics, chosen once, by the configuration;
-        # the numba one through a Stepper (its scratch allocated once: the per-call wrappers cost more than the step).
-        self.backend = resolve_backend(config.backend)
-        self._stepper = _fast().Stepper() if self.backend == "numba" else None
+        # One backend for the integrator and the accelerometer's dynamics, chosen once, by the configuration.
+        # The numba one steps through plant_kernels.physics_step: the disturbance from its table, the next
+        # sample's accelerometer reading from the same call, the scratch allocated here once.
+        self._table = disturbance_table(self.disturbance)
+        self.backend = _backend(config.backend, self._table, self.disturbance)
+        self._rw = _fast().rk4_workspace() if self.backend == "numba" else None
+        self._kernels = _kernels() if self._rw is not None else None
+        self._stages = np.empty((3, 3))
         self._substeps = config.substeps
+        # Read every step: attributes of their own (a lookup through the config costs as much as the arithmetic).
+        self._h, self._period = config.physics_dt, config.control_period
+        self._margin, self._limit = config.singularity_margin, config.torque_limit
         pose = np.asarray(config.initial_pose, dtype=float)
         theta = inverse_kinematics(robot, pose, config.working_mode)
-        self.robot = robot
-        self._p = _fast().robot_constants(robot) if self._stepper is not None else None
-        if self._loaded:
-            self._load(0.0)
+        self.robot = self._robot_at(0.0)
+        self._p = self._constants(self.robot)
         self.state: State = make_state(self.robot, 0.0, theta, np.zeros(3), pose)
         self.applied = np.zeros(3)  # actuator torque held since the last command
         self.steps = 0
+        # (state, applied, disturbance, thetaddot) that the last step computed for the next sample; used while the
+        # state and the torque are still those objects (hold, safe_stop or an assignment replace them).
+        self._sensed: tuple[State, np.ndarray, np.ndarray, np.ndarray] | None = None
         self.sensors.reset({"position": theta, "velocity": np.zeros(3), "effort": np.zeros(3),
                             "acceleration": np.zeros(3)})
 
-    def _load(self, t: float) -> None:
-        """`robot` (and its constants packed for the kernels) as loaded at time t."""
+    def _robot_at(self, t: float) -> RobotParams:
         robot = self._base_robot
         for time, loaded in self._loaded:
             if time <= t:
                 robot = loaded
+        return robot
+
+    def _constants(self, robot: RobotParams) -> np.ndarray | None:
+        return _fast().robot_constants(robot) if self._rw is not None else None
+
+    def _load(self, t: float) -> None:
+        """`robot` and its packed constants as loaded at time t (only called when payloads change)."""
+        robot = self._robot_at(t)
         if robot is not self.robot:
-            self.robot = robot
-            self._p = _fast().robot_constants(robot) if self._stepper is not None else None
+            self.robot, self._p = robot, self._constants(robot)
 
     @property
     def time(self) -> float:
@@ -133,8 +175,12 @@ class Plant:
     def sample(self) -> PlantSample:
         """Read the sensors at the current time (call once per control period, before `step`)."""
         s = self.state
-        d = self.disturbance(s.t)
-        qdd = self._acceleration(self.applied + d)
+        sensed = self._sensed
+        if sensed is not None and sensed[0] is s and sensed[1] is self.applied:
+            d, qdd = sensed[2], sensed[3]
+        else:
+            d = self.disturbance(s.t)
+            qdd = self._acceleration(self.applied + d)
         true = {"position": s.theta, "velocity": s.theta_dot, "effort": self.applied, "acceleration": qdd}
         meas = self.sensors.sample(true)
         return PlantSample(
@@ -150,50 +196,73 @@ class Plant:
     def step(self, tau_cmd: np.ndarray) -> State:
         """Hold `tau_cmd` (float64 (3,), finite: the caller's contract, checked where it entered) saturated for
         one control period; raises SingularityError at the margin."""
-        tau = self.saturate(tau_cmd)
-        self.applied = tau
         k0 = self.steps * self._substeps
-        h = self.config.physics_dt
-        margin = self.config.singularity_margin
+        t_next = (self.steps + 1) * self._period
         theta, theta_dot, pose = self.state.theta, self.state.theta_dot, self.state.pose
+        if self._kernels is None:
+            tau = self.applied = self.saturate(tau_cmd)
+        out, last = None, self._substeps - 1
         for j in range(self._substeps):
             # Time from the step count, not by accumulation, so ROS and offline runs agree exactly.
-            t0 = (k0 + j) * h
+            t0 = (k0 + j) * self._h
             if self._loaded:
                 self._load(t0)
-            if self._stepper is not None:
-                # integrate.rk4_step's numba path without its per-call checks (the config was checked once):
-                # the torque plus the disturbance at the RK4 stage times t0, t0 + h/2, t0 + h.
-                stages = tau + self.disturbance.at_times((t0, t0 + 0.5 * h, t0 + h))
-                theta, theta_dot, pose = self._stepper.rk4_step(self._p, t0, theta, theta_dot, pose, stages, h,
-                                                                margin)
+            if self._kernels is not None:
+                out = self._compiled_step(tau_cmd, t0, theta, theta_dot, pose, t_next if j == last else -1.0)
+                theta, theta_dot, pose = out[0], out[1], out[2]
             else:
                 def total(t: float, _tau: np.ndarray = tau) -> np.ndarray:
                     return _tau + self.disturbance(t)
 
-                s = rk4_step(self.robot, State(t0, theta, theta_dot, pose), total, h, margin, self.backend)
+                s = rk4_step(self.robot, State(t0, theta, theta_dot, pose), total, self._h, self._margin, self.backend)
                 theta, theta_dot, pose = s.theta, s.theta_dot, s.pose
         self.steps += 1
-        self.state = State(self.steps * self.config.control_period, theta, theta_dot, pose)
+        self.state = State(t_next, theta, theta_dot, pose)
         if self._loaded:
-            self._load(self.state.t)
+            self._load(t_next)
+        k = self._kernels
+        self._sensed = None
+        if out is not None and out[k.OUT_MEASURES, k.SENSED] == 1.0:
+            self._sensed = (self.state, self.applied, out[k.OUT_DISTURBANCE], out[k.OUT_ACCELERATION])
         return self.state
+
+    def _compiled_step(self, tau_cmd: np.ndarray, t0: float, theta: np.ndarray, theta_dot: np.ndarray,
+                       pose: np.ndarray, t_next: float) -> np.ndarray:
+        """plant_kernels.physics_step's output for one substep from t0 (integrate.rk4_step's numba path without its
+        per-call checks: the config was checked once), `applied` set from it; with t_next >= 0 the next sample's
+        reading as well. The saturation happens there too: np.clip's result at a tenth of its cost."""
+        k = self._kernels
+        p_next = self._constants(self._robot_at(t_next)) if t_next >= 0.0 and self._loaded else self._p
+        out = np.empty((k.N_OUT, 3))
+        status = k.physics_step(self._p, theta, theta_dot, pose, tau_cmd, self._limit, self._table, t0, self._h,
+                                self._margin, self._rw, self._stages, out, p_next, t_next)
+        self.applied = out[k.OUT_APPLIED]  # set before the integration: held even when the step fails
+        if status != 0:  # fast.OK
+            m = out[k.OUT_MEASURES]
+            raise _fast().step_error(status, t0, theta, theta_dot, pose, self._stages, self._h, m[0], m[1],
+                                     self._margin)
+        return out
 
     def _acceleration(self, tau: np.ndarray) -> np.ndarray:
         """thetaddot under the total torque `tau`, by the integrator's backend."""
         s = self.state
-        if self._stepper is not None:  # the integrator's compiled dynamics: 200 us of numpy overhead saved
-            return self._stepper.forward_dynamics(self.robot, self._p, s.theta, s.theta_dot, tau, s.pose)
+        if self._rw is not None:  # the integrator's compiled dynamics: 200 us of numpy overhead saved
+            fast = _fast()
+            out = np.empty(3)
+            if fast.forward_dynamics_checked(self._p, s.theta, s.theta_dot, tau, s.pose, out, self._rw[0]) == fast.OK:
+                return out
+            return fast.forward_dynamics(self.robot, s.theta, s.theta_dot, tau, s.pose)  # raises the general error
         return forward_dynamics(self.robot, s.theta, s.theta_dot, tau, s.pose)
 
     def warm_up(self) -> None:
         """Throw-away calls of the integrator and the accelerometer's dynamics, so that JIT compilation
         (or loading its cache) happens here and not inside the first control period. State is untouched."""
-        s, h, margin = self.state, self.config.physics_dt, self.config.singularity_margin
-        if self._stepper is not None:
-            self._stepper.rk4_step(self._p, s.t, s.theta, s.theta_dot, s.pose, np.zeros((3, 3)), h, margin)
+        s, applied = self.state, self.applied
+        if self._kernels is not None:
+            self._compiled_step(np.zeros(3), s.t, s.theta, s.theta_dot, s.pose, s.t + self._h)
+            self.applied = applied
         else:
-            rk4_step(self.robot, s, np.zeros(3), h, margin, self.backend)
+            rk4_step(self.robot, s, np.zeros(3), self._h, self._margin, self.backend)
         self._acceleration(np.zeros(3))
 
     def safe_stop(self) -> None:
