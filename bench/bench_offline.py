@@ -8,13 +8,15 @@
    IN spread over [0.02, 0.3]) in chunks of 50, on one process and on two (spawned, warmed up first):
    simulated run-seconds per wall second, and the scaling efficiency rate(2) / (2 rate(1)).
 3. The same runs as a study (setup, loop, metrics, CSV) on a local Dask cluster of one worker, then of two.
-Every figure is measured in this run, side by side (the machine is shared: compare ratios).
+Every figure is measured in this run, side by side (the machine is shared: compare ratios); the load average
+(/proc/loadavg: runnable processes over 1, 5 and 15 minutes) is printed at the start and at the end.
 """
 
 from __future__ import annotations
 
 import argparse
 import multiprocessing as mp
+import os
 import tempfile
 import time
 from pathlib import Path
@@ -95,6 +97,14 @@ def study_on_dask(runs: int, seconds: float) -> None:
     print(f"  scaling 1 -> 2 workers: {rates[2] / rates[1]:.2f}x, efficiency {rates[2] / (2 * rates[1]):.0%}")
 
 
+def load_average() -> str:
+    """The 1, 5 and 15 minute load averages (other processes on the machine compete for its cores)."""
+    try:
+        return " ".join(Path("/proc/loadavg").read_text().split()[:3])
+    except OSError:
+        return "unknown (no /proc/loadavg)"
+
+
 def main() -> None:
     ap = argparse.ArgumentParser(description=__doc__.split("\n\n")[0])
     ap.add_argument("--runs", type=int, default=500)
@@ -102,10 +112,12 @@ def main() -> None:
     ap.add_argument("--skip-single", action="store_true", help="skip the single-run loop (about a minute)")
     args = ap.parse_args()
     n = round(args.seconds / 1e-3) + 1
+    print(f"load average at start: {load_average()} ({os.cpu_count()} cores)")
     if not args.skip_single:
         single_run_loop()
     batched_loop(args.runs, n)
     study_on_dask(args.runs, args.seconds)
+    print(f"load average at end: {load_average()}")
 
 
 if __name__ == "__main__":

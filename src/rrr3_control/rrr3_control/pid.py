@@ -105,6 +105,7 @@ class PID:
         self._dt = dt
         self._gains = gains
         self._kp, self._ki, self._kd = (np.broadcast_to(g, (n,)).astype(float) for g in (gains.kp, gains.ki, gains.kd))
+        self._uses_ki = bool(np.any(self._ki != 0.0))  # Ki = 0 (the paper's): the I term adds zeros, left out
         self._d_filter = LowPass(gains.derivative_filter_tau, dt)
         self._integral = np.zeros(n)
         self._prev_error: FloatArray | None = None
@@ -161,4 +162,6 @@ class PID:
             raw_d = self._kd * (qd_des - qd)
         else:
             raw_d = -self._kd * qd
-        return self._kp * e + self._ki * self._integral + self._d_filter(raw_d)
+        if self._uses_ki:
+            return self._kp * e + self._ki * self._integral + self._d_filter(raw_d)
+        return self._kp * e + self._d_filter(raw_d)

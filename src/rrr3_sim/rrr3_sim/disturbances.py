@@ -11,7 +11,7 @@ parameters; t is a float); ``disturbance_from_config`` is the boundary for a pla
 from __future__ import annotations
 
 import math
-from collections.abc import Mapping, Sequence
+from collections.abc import Mapping
 from dataclasses import dataclass
 from typing import Any, Protocol
 
@@ -24,15 +24,12 @@ FloatArray = NDArray[np.float64]
 
 
 class Disturbance(Protocol):
-    """What the plant calls: joint torques at time t, the same at several times (rows, one call for the RK4
-    stage times of a physics step: `__call__` row by row), and a one-line description."""
+    """What the plant calls: joint torques at time t, and a one-line description."""
 
     @property
     def n(self) -> int: ...
 
     def __call__(self, t: float) -> FloatArray: ...
-
-    def at_times(self, times: Sequence[float]) -> FloatArray: ...
 
     def describe(self) -> str: ...
 
@@ -56,9 +53,6 @@ class NoDisturbance:
     def __call__(self, t: float) -> FloatArray:
         return np.zeros(self.n)
 
-    def at_times(self, times: Sequence[float]) -> FloatArray:
-        return np.zeros((len(times), self.n))
-
     def describe(self) -> str:
         return "no disturbance"
 
@@ -75,20 +69,11 @@ class _OnJoints:
 
     def __call__(self, t: float) -> FloatArray:
         out = np.zeros(self.n)
-        self._fill(t, out)
-        return out
-
-    def at_times(self, times: Sequence[float]) -> FloatArray:
-        out = np.zeros((len(times), self.n))
-        for t, row in zip(times, out, strict=True):
-            self._fill(t, row)
-        return out
-
-    def _fill(self, t: float, out: FloatArray) -> None:
         if self.start <= t < self.stop:
             value = self.value(t)
             for j in self.joints:  # one by one: a fancy-index assignment costs 1 us, 10 times these three
                 out[j] = value
+        return out
 
     def value(self, t: float) -> float:
         """The torque on each listed joint at a time t inside the window, Nm."""
@@ -143,12 +128,6 @@ class CompositeDisturbance:
         total = np.zeros(self.n)
         for part in self.parts:
             total += part(t)
-        return total
-
-    def at_times(self, times: Sequence[float]) -> FloatArray:
-        total = np.zeros((len(times), self.n))
-        for part in self.parts:
-            total += part.at_times(times)
         return total
 
     def describe(self) -> str:

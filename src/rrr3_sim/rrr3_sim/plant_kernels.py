@@ -6,9 +6,9 @@ stage times in Python, two kernel calls (the step, then the accelerometer's dyna
 arrays passed to them: about as much as the physics itself. `physics_step` does all of it in one call and
 reuses the legs the step's forward kinematics leaves for the accelerometer (as rrr3_bringup.batch did alone).
 
-The arithmetic is Plant's: stage torques tau + d(t) at t0, t0 + h/2, t0 + h, the accelerometer's thetaddot under
-the held torque plus d(t_next); `disturbance_into` is the sum of `disturbances.CompositeDisturbance` in the
-parts' order (the Python classes skip adding the zeros of the joints a part does not act on, as here).
+The arithmetic is the numpy backend's: stage torques tau + d(t) at t0, t0 + h/2, t0 + h, the accelerometer's
+thetaddot under the held torque plus d(t_next); `disturbance_into` sums a `disturbances.CompositeDisturbance`'s
+parts in their order (leaving out the zeros of the joints a part does not act on: adding them changes nothing).
 Imported only with the numba backend (numba's import and the JIT cache load happen on first use).
 """
 
