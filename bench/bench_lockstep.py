@@ -8,7 +8,8 @@ Usage (after ``. scripts/env.sh``)::
 Each part on its own isolated ROS graph (fresh ROS_DOMAIN_ID, localhost discovery):
 
 (a) lockstep, separate processes: plant_node, controller_node, trajectory_node as ``ros2 run`` starts them,
-    for ``--sim-seconds``; ticks/s = samples / wall time of the run (the plant's own count).
+    for ``--sim-seconds``; ticks/s = samples / wall time of the run (the plant's own count). (a), (b) and (c)
+    run with the runner's transport settings (experiment.localhost_transport: Fast DDS shared memory only).
 (b) the bare two-process ping-pong with the plant's message set (bench/pingpong_nodes.py: messages built once,
     no work; the same executor): round trips/s, and (a) / (b).
 (c) lockstep, composed: the same three nodes in one loop_container process; with and without the recorder.
@@ -32,7 +33,7 @@ import sys
 import tempfile
 from pathlib import Path
 
-from rrr3_bringup.experiment import realtime_priority_allowed, run_scenario
+from rrr3_bringup.experiment import localhost_transport, realtime_priority_allowed, run_scenario
 from rrr3_bringup.matrix import parse_scenario_name
 from rrr3_ros.launch import NodeProcess, find_executable, isolated_env
 from rrr3_ros.node_main import READY_TEXT
@@ -68,7 +69,7 @@ def _stats(workdir: Path, tag: str) -> dict[str, dict]:
 
 def lockstep_separate(workdir: Path, scenario: str, seconds: float) -> dict[str, dict]:
     files = [*parse_scenario_name(scenario).param_files, _plant_overrides(workdir, "sep", seconds, "lockstep", 2)]
-    env = isolated_env()
+    env = localhost_transport(isolated_env())  # the runner's transport settings
     procs = [NodeProcess.from_package(pkg, exe, workdir / f"sep_{exe}.log", env=env, params_files=files)
              for pkg, exe in NODES]
     try:
@@ -92,7 +93,7 @@ def lockstep_composed(workdir: Path, scenario: str, seconds: float, record: bool
                        "/joint_commands, /platform_pose, /disturbance, /joint_states_true, /afc_estimate]\n")
         files.append(rec)
         nodes += ",recorder"
-    env = isolated_env()
+    env = localhost_transport(isolated_env())  # the runner's transport settings
     exe = find_executable("rrr3_bringup", "loop_container", env)
     with NodeProcess([exe, "--nodes", nodes], workdir / f"{tag}.log", env=env, params_files=files) as proc:
         code = proc.wait(timeout=120 + 20 * seconds)
@@ -103,7 +104,7 @@ def lockstep_composed(workdir: Path, scenario: str, seconds: float, record: bool
 
 def pingpong(workdir: Path, seconds: float) -> float:
     """Round trips/s of the bare ping-pong with the plant's message set."""
-    env = isolated_env()
+    env = localhost_transport(isolated_env())  # the runner's transport settings
     script = [sys.executable, str(HERE / "pingpong_nodes.py")]
     with NodeProcess([*script, "pong", "--set", "plant"], workdir / "pong.log", env=env) as pong:
         pong.wait_for_log(READY_TEXT, timeout=60.0)

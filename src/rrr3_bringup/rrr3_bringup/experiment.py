@@ -55,12 +55,16 @@ _PACKAGES = {"plant_node": "rrr3_sim", "controller_node": "rrr3_control", "traje
 # Composed, the process's participant has been announcing itself since before its nodes were built (the
 # plant's construction alone takes most of a second), so a short wait for a stable graph is enough.
 START_DELAY = {"composed": 0.1, "separate": 1.0}
+# Realtime has no resend: every peer must be wired (the trajectory and the controller see their readers,
+# the recorder's among them) before sample 0, which the longer wait gives them.
+REALTIME_START_DELAY = {"composed": 0.3, "separate": 1.0}
 # Realtime: the plant's tick loop (composed: the whole loop's thread) runs SCHED_FIFO at this priority when
 # the OS allows it, so other processes cannot delay a tick. Composed, the recorder drains in the slack of
 # each period (node_main's on_idle), its timer only a fallback (a period prime to the plant's, so that it
 # cannot lock onto the part of the period that is never spare), and closes small chunks (a flush of 20 ms
 # of messages fits in the slack; one of 0.5 s would take milliseconds).
 REALTIME_PRIORITY = 20
+FASTDDS_SETTINGS = ("FASTDDS_BUILTIN_TRANSPORTS", "FASTRTPS_DEFAULT_PROFILES_FILE", "FASTDDS_DEFAULT_PROFILES_FILE")
 REALTIME_RECORDER = {"drain_period_s": 0.0047, "flush_period_s": 0.02}
 REALTIME_MIN_FRESH = 0.99
 REALTIME_MAX_MISSED = 0.01
@@ -115,6 +119,19 @@ def used_parameters(scenario: Scenario, overrides: dict[str, dict[str, Any]]) ->
     return out
 
 
+def localhost_transport(env: dict[str, str]) -> dict[str, str]:
+    """`env` (a run's isolated, localhost-only environment) with Fast DDS on its shared-memory transport
+    alone, unless Fast DDS is configured there already: between processes a message then costs less than
+    with UDP beside it (bench/bench_lockstep.py, separate processes and the bare ping-pong). Listeners with
+    the default transports (ros2 topic echo) still discover the run's nodes and hear them over shared memory."""
+    if env.get("ROS_AUTOMATIC_DISCOVERY_RANGE", "").strip().upper() != "LOCALHOST" or env.get("ROS_STATIC_PEERS"):
+        return env
+    configured = any(k in env for k in FASTDDS_SETTINGS)
+    if configured or env.get("RMW_IMPLEMENTATION", "rmw_fastrtps_cpp") != "rmw_fastrtps_cpp":
+        return env
+    return {**env, "FASTDDS_BUILTIN_TRANSPORTS": "SHM"}
+
+
 @functools.cache
 def realtime_priority_allowed() -> bool:
     """Whether this process may run a thread SCHED_FIFO (root or CAP_SYS_NICE, and nothing refusing it), tried
@@ -143,7 +160,8 @@ def run_parameters(scenario: Scenario, mode: str, n_samples: int, folder: Path, 
     stats = {n: str(folder / f"{n}.stats.json") for n in LOOP_NODES}
     overrides: dict[str, dict[str, Any]] = {
         "plant_node": {"timing_mode": mode, "duration": (n_samples - 1) * period, "stats_file": stats["plant_node"],
-                       "min_subscribers": 2 + (record is not None), "start_delay": START_DELAY[layout]},
+                       "min_subscribers": 2 + (record is not None),
+                       "start_delay": (START_DELAY if mode == "lockstep" else REALTIME_START_DELAY)[layout]},
         "controller_node": {"timing_mode": mode, "stats_file": stats["controller_node"], "min_subscribers": readers},
         "trajectory_node": {"timing_mode": mode, "stats_file": stats["trajectory_node"], "min_subscribers": readers},
     }
@@ -249,7 +267,7 @@ def _run_once(scenario: Scenario, folder: Path, mode: str, layout: str, n_sample
         f.unlink(missing_ok=True)
     params_file = folder / "params.yaml"
     params_file.write_text(dump_param_file(run_parameters(scenario, mode, n_samples, folder, layout, mcap)))
-    env = isolated_env(domain)
+    env = localhost_transport(isolated_env(domain))
     result = RunResult(scenario.name, str(folder), "failed", mode=mode, layout=layout, domain_id=domain,
                        n_samples=n_samples, whole_path=whole_path)
     procs: dict[str, NodeProcess] = {}

@@ -28,13 +28,6 @@ The contract:
   as some time can be spared (in a realtime loop: right after the period's answer), and sleeps with the
   least timer slack (the kernel's default 50 us would make every wake-up that much later).
 
-Transport: on a graph limited to this host (ROS_AUTOMATIC_DISCOVERY_RANGE=LOCALHOST, no static peers, as
-the runner and the tests isolate theirs) and unless Fast DDS is configured otherwise (a profiles file or
-FASTDDS_BUILTIN_TRANSPORTS), a process uses Fast DDS's shared-memory transport alone: the default adds
-UDP beside it, and a message between processes then costs more (bench/bench_lockstep.py: the loop in
-separate processes and the bare ping-pong both run faster with SHM only). Participants with the default
-transports still discover these and exchange data with them (over shared memory).
-
 Executor: ``events`` (rclpy.experimental.EventsExecutor, the default: 6x the round trips of the
 single-threaded executor in one process) or ``single``; a node that needs the message info of a
 subscription (the recorder's publish time) pins ``single``, because this EventsExecutor raises
@@ -51,7 +44,7 @@ import signal
 import sys
 import time
 import traceback
-from collections.abc import Callable, MutableMapping, Sequence
+from collections.abc import Callable, Sequence
 from types import FrameType
 
 import rclpy
@@ -143,21 +136,6 @@ def _one_line(exc: BaseException) -> str:
     """``Type: message`` on one line; the type name tells a KeyError from a ValueError."""
     text = " ".join(str(exc).split())
     return f"{type(exc).__name__}: {text}" if text else type(exc).__name__
-
-
-FASTDDS_SETTINGS = ("FASTDDS_BUILTIN_TRANSPORTS", "FASTRTPS_DEFAULT_PROFILES_FILE", "FASTDDS_DEFAULT_PROFILES_FILE")
-
-
-def localhost_transport(env: MutableMapping[str, str] = os.environ) -> bool:
-    """Set Fast DDS to its shared-memory transport alone when the graph is this host's only and nothing
-    configures Fast DDS already (see the module docstring); True when it did."""
-    if env.get("ROS_AUTOMATIC_DISCOVERY_RANGE", "").strip().upper() != "LOCALHOST" or env.get("ROS_STATIC_PEERS"):
-        return False
-    if env.get("RMW_IMPLEMENTATION", "rmw_fastrtps_cpp") != "rmw_fastrtps_cpp" or any(
-            k in env for k in FASTDDS_SETTINGS):
-        return False
-    env["FASTDDS_BUILTIN_TRANSPORTS"] = "SHM"
-    return True
 
 
 def make_executor(kind: str) -> Executor:
@@ -261,7 +239,6 @@ def run_nodes(make_nodes: Sequence[Callable[[], Node]], args: list[str] | None =
     try:
         # rcl's own parse error names a file and a line only; this one names the parameter, first.
         parse_ros_args(args if args is not None else sys.argv)
-        localhost_transport()  # read by Fast DDS when rclpy.init creates the participant
         rclpy.init(args=args, signal_handler_options=SignalHandlerOptions.NO)
         spinner = make_executor(executor)
         for make in make_nodes:
