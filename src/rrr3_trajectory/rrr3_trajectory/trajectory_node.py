@@ -64,8 +64,10 @@ class TrajectoryNode(RunnableNode):
         self.announced = False
         self.block_start = -1
         self.block: JointSetpoints | None = None
-        self.sub_js = self.create_subscription(JointState, "joint_states", self.on_sample,
-                                               q if self.lockstep else data_qos(1))
+        # Every sample, in both modes: in realtime the first ones may come in a burst (late first ticks) and
+        # the path starts at the first (a keep-last-1 queue would start it at the burst's last).
+        self.sub_js = self.create_subscription(JointState, "joint_states", self.on_sample, q)
+        self.setpoints(0)  # the first block now, not inside the first control period
         self.get_logger().info(
             f"{p.path} path, {p.timing} timing, duration {self.traj.duration:.3f} s, "
             f"min singularity measures {self.traj.measures.parallel.min():.3f} (parallel), "
