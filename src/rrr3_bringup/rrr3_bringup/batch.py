@@ -32,7 +32,7 @@ from rrr3_sim.sensors import CHANNELS
 from rrr3_bringup.offline import ScenarioSetup
 from rrr3_bringup.run_data import RunData
 from rrr3_model import fast
-from rrr3_sim import plant_kernels
+from rrr3_sim import disturbances, plant_kernels
 
 # Per-run scalars: columns of `scalars` (B, N_SCALARS).
 (_AFC, _D_MEASUREMENT, _D_FILTER_A, _INTEGRAL_LIMIT, _AFC_FILTER_A, _CTRL_LIMIT, _PLANT_LIMIT, _PERIOD, _SUBSTEPS,
@@ -195,6 +195,9 @@ def _closed_loop(n: np.ndarray, s: np.ndarray, joint: np.ndarray, parts: np.ndar
     for b in range(n.shape[0]):
         last[b] = _run(b, n[b], s[b], joint[b], parts[b], sens[b], consts[b], theta0[b], pose0[b], sp_q[b], sp_qd[b],
                        noise[b], logs, t_log, fail[b], rw, st, ch, lines, out)
+
+
+fast.refresh_caches(__file__, (_sense, _run, _closed_loop), (fast, plant_kernels, disturbances))
 
 
 @dataclass(frozen=True)

@@ -84,6 +84,21 @@ def test_saturation_of_the_total_command():
     np.testing.assert_array_equal(out.saturated, [True, True, False])
 
 
+@pytest.mark.parametrize("totals", [
+    [2.0, -2.0, 1.999], [2.0000001, 0.0, -2.0], [np.nan, 3.0, 0.0], [0.0, np.nan, 5.0], [np.inf, -np.inf, np.nan],
+    [-0.0, 1e300, -1e-300],
+])
+def test_the_limit_gives_np_clip_and_its_direction_on_every_total(totals):
+    """Within the limit the controller skips the clip (a check on floats first): the same result as clipping."""
+    ctrl = JointController(config(gains=PIDGains(kp=1.0, ki=0.0, kd=0.0), torque_limit=2.0, mode="pid"))
+    total = np.array(totals)
+    out = ctrl.step(setpoint(q=total), measurement())
+    np.testing.assert_array_equal(out.u_pid, total)
+    np.testing.assert_array_equal(out.tau_cmd, np.clip(total, -2.0, 2.0))
+    np.testing.assert_array_equal(out.saturated, np.abs(total) > 2.0)
+    assert not (out.tau_cmd.flags.writeable or out.saturated.flags.writeable)
+
+
 def test_saturation_holds_the_integral_of_the_saturated_joints():
     dt, ki = 0.01, 100.0
     ctrl = JointController(

@@ -16,14 +16,20 @@ and writes the machine code to `__pycache__` beside this file (through the colco
 src/rrr3_model/rrr3_model/__pycache__); when that is not writable numba uses ~/.cache/numba
 ($XDG_CACHE_HOME/numba), and $NUMBA_CACHE_DIR overrides both. Entries are keyed by a hash of this file,
 so an edit recompiles. With no writable location at all the kernels compile in every process (a warning).
+Kernels in other files that call these (rrr3_sim.plant_kernels, rrr3_bringup.batch) hold a copy of their
+machine code, which numba does not recompile when only this file changes: `refresh_caches` does.
 """
 
 from __future__ import annotations
 
+import hashlib
 import math
+import os
 import warnings
 import weakref
-from collections.abc import Callable
+from collections.abc import Callable, Sequence
+from pathlib import Path
+from types import ModuleType
 
 import numpy as np
 from numba import njit
@@ -74,6 +80,34 @@ def _jit(func: Callable, inline: str = "never", refcounts: bool = True) -> Calla
         warnings.warn("rrr3_model.fast: no writable numba cache directory; the kernels compile in every process "
                       "(set NUMBA_CACHE_DIR to a writable directory to keep the compiled code)", stacklevel=1)
         return njit(**options)(func)
+
+
+def refresh_caches(module: str, dispatchers: Sequence[Callable], dependencies: Sequence[ModuleType]) -> None:
+    """Recompile the cached `dispatchers` of `module` (their file's name) when a dependency's source changed.
+
+    Why: numba keys a function's cache by its own file only (a documented limitation: changes in functions
+    defined in another file are not detected), and a kernel holds the machine code of the kernels it calls; after
+    an edit of those it would go on running their old code. The stamp, a hash of the dependencies' sources, is
+    kept beside the cache; call this at import, before the first call loads the cache.
+    """
+    paths = [d.stats.cache_path for d in dispatchers]
+    if not paths or paths[0] is None:  # no cache: every process compiles anyway
+        return
+    digest = hashlib.sha256(b"".join(Path(str(m.__file__)).read_bytes() for m in dependencies)).hexdigest()
+    stamp = Path(paths[0]) / f"{Path(module).stem}.dependencies"
+    try:
+        if stamp.read_text() == digest:
+            return
+    except OSError:
+        pass  # none yet: whatever is cached may predate the dependencies
+    for d in dispatchers:
+        d.recompile()  # numba's own: drops the cache index; with nothing compiled yet, compiles nothing now
+    tmp = stamp.with_name(f"{stamp.name}.{os.getpid()}")
+    try:
+        tmp.write_text(digest)
+        tmp.replace(stamp)  # atomic: processes importing at once each write the same digest
+    except OSError:
+        pass  # not writable: the caches are then not written either
 
 
 def kernel(func: Callable) -> Callable:

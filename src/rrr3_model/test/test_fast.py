@@ -1,5 +1,8 @@
 """The numba kernels (rrr3_model.fast) against the numpy reference (dynamics.forward_dynamics, integrate.rk4_step)."""
 
+import os
+import subprocess
+import sys
 from dataclasses import replace
 
 import numpy as np
@@ -211,3 +214,41 @@ def test_backend_selection(monkeypatch: pytest.MonkeyPatch) -> None:
     assert resolve_backend("auto") == "numpy"
     with pytest.raises(BackendError, match="numba is not installed"):
         resolve_backend("numba")
+
+
+_DEPENDENCY = "from numba import njit\n\n\n@njit(cache=True)\ndef value():\n    return {}\n"
+_CALLER = """import dep
+from numba import njit
+
+from rrr3_model import fast
+
+
+@njit(cache=True)
+def call():
+    return dep.value()
+
+
+if {refresh}:
+    fast.refresh_caches(__file__, [call], [dep])
+print(call())
+"""
+
+
+def test_a_kernel_calling_another_files_kernel_is_recompiled_when_that_file_changes(tmp_path):
+    """numba's cache sees only a function's own file; refresh_caches (plant_kernels, batch) sees the callees' too."""
+    (tmp_path / "plain.py").write_text(_CALLER.format(refresh=False))
+    (tmp_path / "refreshed.py").write_text(_CALLER.format(refresh=True))
+    env = {**os.environ, "PYTHONPATH": f"{tmp_path}{os.pathsep}{os.environ.get('PYTHONPATH', '')}"}
+    env.pop("NUMBA_CACHE_DIR", None)  # the caches in tmp_path/__pycache__
+
+    def run(module: str) -> str:
+        done = subprocess.run([sys.executable, "-m", module], env=env, cwd=tmp_path, capture_output=True, text=True,
+                              timeout=120, check=True)
+        return done.stdout.strip()
+
+    (tmp_path / "dep.py").write_text(_DEPENDENCY.format(1))
+    assert (run("plain"), run("refreshed")) == ("1", "1")  # both compiled and cached
+    (tmp_path / "dep.py").write_text(_DEPENDENCY.format(2))
+    assert run("plain") == "1"  # the stale machine code of dep.value, from plain's cache
+    assert run("refreshed") == "2"
+    assert run("refreshed") == "2"  # and cached again

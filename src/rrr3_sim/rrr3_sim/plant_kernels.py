@@ -19,6 +19,7 @@ import math
 import numpy as np
 
 from rrr3_model import fast
+from rrr3_sim import disturbances
 from rrr3_sim.disturbances import (
     TABLE_HARMONIC,
     TABLE_JOINTS,
@@ -88,3 +89,5 @@ def physics_step(p: np.ndarray, theta: np.ndarray, theta_dot: np.ndarray, pose: 
         out[OUT_MEASURES, SENSED] = 1.0
     return fast.OK
 
+
+fast.refresh_caches(__file__, (disturbance_into, physics_step), (fast, disturbances))
