@@ -68,6 +68,7 @@ from rrr3_bag.mcap_bag import (
 from rrr3_bag.session import PUBLISH_TIMES, RecordingSession
 
 QUEUE_DEPTH = 10_000
+STARVED_S = 0.05  # longest wait for spare time before a drain takes everything (the queues hold seconds)
 MAX_MESSAGE_SIZE = 1 << 20  # 1 MiB: a MarkerArray of the mechanism is a few kB
 
 
@@ -179,6 +180,7 @@ class RecorderNode(RunnableNode):
         self._reader = Node(f"_{self.get_name()}_reader", namespace=self.get_namespace(), context=self.context,
                             use_global_arguments=False, start_parameter_services=False, enable_rosout=False)
         self._warned_large: set[str] = set()
+        self._drained_at = time.monotonic()
         self.get_logger().info(f"recording {', '.join(sorted(self._wanted)) or 'all topics'} to {path}")
         # Steady clock: with use_sim_time, ROS-time timers would wait for a /clock that may only
         # start once this recorder has subscribed, and the flush bound is in real time.
@@ -264,13 +266,17 @@ class RecorderNode(RunnableNode):
         does not fit stays queued in the subscriptions' histories for the next drain."""
         if self._session.writer.closed:
             return 0
+        now = time.monotonic()
         if until_empty:
             until = math.inf
         elif until is None:
             spare = spare_time()
-            if spare <= 0.0:
+            if spare <= 0.0 and now - self._drained_at < STARVED_S:
                 return 0
-            until = time.monotonic() + spare
+            # Past STARVED_S without a drain (a loop that never leaves time to spare) the drain takes all:
+            # a late tick is counted by the plant, a lost message would not be recoverable.
+            until = now + spare if spare > 0.0 else math.inf
+        self._drained_at = now
         total = 0
         try:
             for topic, sub in list(self._subs.items()):
