@@ -3,7 +3,9 @@ same arithmetic written out in plain numpy.
 
 The controller node does this once per sample (1 kHz); the studies run it millions of times offline.
 Both paths get the same inputs (the node's default configuration: PID+AFC, Kp 30, Kd 5, IN 0.05,
-torque limit 100 N m), and the bench first checks that they give the same commands bit for bit.
+torque limit 100 N m), and the bench first checks that they give the same commands bit for bit. The plain
+version gates the integral and clips every tick; the controller checks the limit on floats first and skips
+both when nothing saturates (most ticks), and leaves out the I term when Ki = 0, so it can cost less.
 Prints microseconds per period (best and median of several repeats) and the ratio of the two, both
 measured side by side in this one run.
 

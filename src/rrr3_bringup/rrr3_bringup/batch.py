@@ -3,14 +3,16 @@
 Why: `run_offline` calls the plant, sensor and controller cores in Python, sample by sample; a study of
 thousands of runs needs the same arithmetic without the interpreter. Here every run of a batch is packed
 into arrays along a leading batch axis (parameters, setpoints, pre-drawn sensor noise) and one numba kernel
-closes the loop for all of them, run by run, calling the model's compiled kernels (`rrr3_model.fast`)
-for the dynamics and the integration. Its sequence per control period is run_offline's:
+closes the loop for all of them, run by run. Its sequence per control period is run_offline's:
 
     sample (disturbance, accelerometer, sensor pipeline) -> PID (+ AFC) -> saturations -> RK4 substeps
 
 with the laws of `rrr3_control.pid` / `afc` / `controller` (conditional integration, D and Q* low-passes,
 total-command limit) and `rrr3_sim.sensors` (lag, delay, bias, noise, quantisation) written out in scalar
-loops. `test_batch.py` holds every run to the single-run loop to 1e-12 (measured: bit for bit).
+loops, and the plant's own compiled step (`rrr3_sim.plant_kernels.physics_step`, which the numba Plant calls
+too: saturation, disturbance, RK4, the next accelerometer reading). The kernels allocate nothing and run
+without numba's reference counting (`rrr3_model.fast.kernel`). `test_batch.py` holds every run to the
+single-run loop to 1e-12 (measured: bit for bit).
 
 What it covers: every parameter of the node schemas. What it does not: `run_offline`'s `controller`
 override (the estimated-IN laws of `rrr3_control.inertia_estimation`) and more than one payload change;

@@ -6,7 +6,8 @@ Timing of one control period [t_k, t_k+1):
   torque being applied at t_k (the command held since t_k-1: a force/current sensor does not see the
   disturbance) and the accelerometer's thetaddot(t_k) under that torque plus the disturbance at t_k.
 - `step(tau_cmd)` saturates the command, holds it over the period and integrates RK4 substeps of
-  `physics_dt`, the disturbance evaluated at every RK4 stage time.
+  `physics_dt`, the disturbance evaluated at every RK4 stage time. With the numba backend each substep is
+  one call of `plant_kernels.physics_step`, which also leaves the next sample's accelerometer reading.
 """
 
 from __future__ import annotations
@@ -46,8 +47,8 @@ class PayloadChange:
 class PlantConfig:
     """The plant's settings (plant_params checks them: control_period and physics_dt > 0 s, torque_limit
     > 0 N m, working_mode signs +1/-1, margin in [0.005, 1)); ``backend`` is 'numba', 'numpy' or 'auto'
-    (numba where installed). Refused here, the one rule no single parameter's range can state:
-    physics_dt must divide control_period."""
+    (numba where installed, unless the disturbance is of a kind the compiled step cannot evaluate: numpy then).
+    Refused here, the one rule no single parameter's range can state: physics_dt must divide control_period."""
 
     control_period: float = 1e-3  # s, one sample/command exchange
     physics_dt: float = 1e-3  # s, RK4 step; must divide control_period
@@ -160,7 +161,7 @@ class Plant:
         return robot
 
     def _constants(self, robot: RobotParams) -> np.ndarray | None:
-        return _fast().robot_constants(robot) if self._rw is not None else None
+        return _fast().robot_constants(robot) if self._kernels is not None else None
 
     def _load(self, t: float) -> None:
         """`robot` and its packed constants as loaded at time t (only called when payloads change)."""
@@ -246,7 +247,7 @@ class Plant:
     def _acceleration(self, tau: np.ndarray) -> np.ndarray:
         """thetaddot under the total torque `tau`, by the integrator's backend."""
         s = self.state
-        if self._rw is not None:  # the integrator's compiled dynamics: 200 us of numpy overhead saved
+        if self._kernels is not None:  # the integrator's compiled dynamics: 200 us of numpy overhead saved
             fast = _fast()
             out = np.empty(3)
             if fast.forward_dynamics_checked(self._p, s.theta, s.theta_dot, tau, s.pose, out, self._rw[0]) == fast.OK:
