@@ -115,7 +115,7 @@ def run_offline(setup: ScenarioSetup, n_samples: int | None = None,
     # /clock stamps (t_k = k * period, through the nanosecond wire format).
     sps = setup.trajectory.sample_many(np.array([wire_time(k * period) for k in range(n)]))
     # Each sample's arrays copied into its row at once, while in cache: stacking 11 lists of n small arrays
-    # at the end cost 4 us per sample, twice this.
+    # at the end cost about twice as much.
     logs = np.empty((n, len(_SAMPLED) * 3))
     t: list[float] = []
     status, message = "completed", ""

@@ -174,7 +174,7 @@ class JointController:
             q_star = self._zeros
             total = u_pid.copy()
         limit = self._limit
-        # Checked on Python floats (a third of numpy's reductions' cost): most periods saturate nothing.
+        # Checked on Python floats (cheaper than numpy's reductions on 3 values): most periods saturate nothing.
         # `<=` sends a NaN maximum to the general branch.
         if limit is None or max(map(abs, total.tolist())) <= limit:
             self._last_direction = None

@@ -116,7 +116,8 @@ def kernel(func: Callable) -> Callable:
     Why: numba increments and decrements the reference count of every array argument (and of every array of a
     workspace tuple) at the entry and the exits of a compiled function, atomic operations of a few ns each; its
     pruning pass removes the pairs only where the function has a single exit, and these kernels return a status
-    code from many places. That bookkeeping took 58% of the batched loop's compiled time (perf, bench_offline).
+    code from many places. In a perf profile of the batched loop that bookkeeping took more than half of its
+    compiled time.
     The caller holds every array for the duration of the call, so the counts are not needed here. numba's
     `_nrt=False` (the NRT-free mode of its own test suite) leaves them out; an allocation inside such a function
     is a compile error, so nothing can rely on the missing counts. Public for rrr3_bringup.batch's loop.
@@ -172,8 +173,8 @@ Work = tuple  # the scratch arrays of `_workspace`
 def _workspace() -> Work:
     """Scratch arrays of the helpers below, allocated once per kernel call (or once per plant) and shared by them.
 
-    Five arrays whose rows the kernels name (a call from Python unboxes each array of a tuple: 15 of them
-    cost 0.6 us more per call than these five):
+    Five arrays whose rows the kernels name (a call from Python unboxes each array of a tuple, so fewer and
+    larger arrays make the plant's per-sample calls cheaper):
       legs (4, 3, 2): a_i, d_i, b_i, d_dot_i;  mats (5, 3, 3): LU factors of A (or of M, the Newton Jacobian),
       J = A^-1 B, beta rows, M, friction rows;  rel (3, 2, 3): Rel_i;
       vecs (5, 3): xdot, Jdot thetadot, rhs / residual, the v_x and v_y rows of a distal link's T_j;  pivots (3,).

@@ -71,7 +71,7 @@ class _OnJoints:
         out = np.zeros(self.n)
         if self.start <= t < self.stop:
             value = self.value(t)
-            for j in self.joints:  # one by one: a fancy-index assignment costs 1 us, 10 times these three
+            for j in self.joints:  # one by one: a fancy-index assignment costs several times these three
                 out[j] = value
         return out
 

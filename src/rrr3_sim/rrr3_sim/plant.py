@@ -192,7 +192,7 @@ class Plant:
 
     def saturate(self, tau_cmd: np.ndarray) -> np.ndarray:
         lim = self.config.torque_limit
-        return np.minimum(np.maximum(tau_cmd, -lim), lim)  # np.clip's arithmetic, without its wrapper's 1 us
+        return np.minimum(np.maximum(tau_cmd, -lim), lim)  # np.clip's arithmetic, without its wrapper's cost
 
     def step(self, tau_cmd: np.ndarray) -> State:
         """Hold `tau_cmd` (float64 (3,), finite: the caller's contract, checked where it entered) saturated for
