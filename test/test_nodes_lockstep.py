@@ -101,11 +101,12 @@ def test_manual_example_beside_cpu_hogs_with_a_paused_controller(nodes, probe) -
     mid-run: lockstep only waits (the plant resends the unanswered sample), so the run equals the
     offline run bit for bit and has no safe stop."""
     sc = scenario("triangle", "constant", "pid_afc")
-    duration = 1.0
+    duration = 4.0  # long enough to be running when the controller is stopped
     with CpuHogs(2):
         run = ManualRun(nodes, probe, ("path_triangle", "dist_constant", "ctrl_pid_afc"), duration)
         probe.wait_for(lambda: len(run.js.rows) > 200, 120.0, "0.2 s of sim time")
         run.controller.send_signal(signal.SIGSTOP)
+        assert run.plant.poll() is None, "the run ended before the controller could be paused"
         time.sleep(0.5)
         run.controller.send_signal(signal.SIGCONT)
         assert run.finish() == 0, run.plant.log_tail()

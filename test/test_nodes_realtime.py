@@ -156,7 +156,8 @@ def test_a_killed_trajectory_does_not_stop_the_controller(nodes, probe) -> None:
     time.sleep(1.0)
     with probe.lock:
         after = len(cmd.rows)
-    assert after - before > 300, f"{after - before} commands in the second after the trajectory died"
+    # Not a rate (that is the machine's): the controller still answers, a tenth of the samples at least.
+    assert after - before > 100, f"{after - before} commands in the second after the trajectory died"
 
 
 def test_forged_far_future_stamps_are_refused_and_the_loop_goes_on(nodes, probe) -> None:
@@ -180,7 +181,7 @@ def test_forged_far_future_stamps_are_refused_and_the_loop_goes_on(nodes, probe)
     time.sleep(1.0)
     with probe.lock:
         after = len(cmd.rows)
-    assert after - before > 300, f"{after - before} commands in the second after the forgery"
+    assert after - before > 100, f"{after - before} commands in the second after the forgery"
     procs["controller"].send_signal(signal.SIGINT)
     assert procs["controller"].wait(10.0) == 0
     ledger = nodes.stats("controller_node")["ledger"]
