@@ -61,7 +61,7 @@ def batchable(setup: ScenarioSetup) -> bool:
     return len(setup.plant.config.payload_changes) <= 1
 
 
-@njit(cache=True, error_model="numpy", inline="always")
+@fast.inline
 def _sense(k: int, true: np.ndarray, spec: np.ndarray, lagged: np.ndarray, line: np.ndarray, noise: np.ndarray,
            out: np.ndarray) -> None:
     """One channel of rrr3_sim.sensors.SensorChannel.sample: lag, delay (ring `line`), bias, noise, quantise."""

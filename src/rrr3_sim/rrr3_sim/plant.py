@@ -260,7 +260,12 @@ class Plant:
         (or loading its cache) happens here and not inside the first control period. State is untouched."""
         s, applied = self.state, self.applied
         if self._kernels is not None:
-            self._compiled_step(np.zeros(3), s.t, s.theta, s.theta_dot, s.pose, s.t + self._h)
+            # numba compiles one variant for writable commands (a node's parsed message) and one for read-only
+            # ones (a ControlOutput's, offline): both now.
+            read_only = np.zeros(3)
+            read_only.setflags(write=False)
+            for tau in (np.zeros(3), read_only):
+                self._compiled_step(tau, s.t, s.theta, s.theta_dot, s.pose, s.t + self._h)
             self.applied = applied
         else:
             rk4_step(self.robot, s, np.zeros(3), self._h, self._margin, self.backend)
