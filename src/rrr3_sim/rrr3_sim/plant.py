@@ -137,7 +137,7 @@ class Plant:
         self._kernels = _kernels() if self._rw is not None else None
         self._stages = np.empty((3, 3))
         self._substeps = config.substeps
-        # Read every step: attributes of their own (a lookup through the config costs as much as the arithmetic).
+        # Read every step: attributes of their own, one lookup instead of two.
         self._h, self._period = config.physics_dt, config.control_period
         self._margin, self._limit = config.singularity_margin, config.torque_limit
         pose = np.asarray(config.initial_pose, dtype=float)
@@ -231,14 +231,14 @@ class Plant:
                        pose: np.ndarray, t_next: float) -> np.ndarray:
         """plant_kernels.physics_step's output for one substep from t0 (integrate.rk4_step's numba path without its
         per-call checks: the config was checked once), `applied` set from it; with t_next >= 0 the next sample's
-        reading as well. The saturation happens there too: np.clip's result at a tenth of its cost."""
+        reading as well. The saturation happens there too (np.clip's result, without a numpy call)."""
         k = self._kernels
         p_next = self._constants(self._robot_at(t_next)) if t_next >= 0.0 and self._loaded else self._p
         out = np.empty((k.N_OUT, 3))
         status = k.physics_step(self._p, theta, theta_dot, pose, tau_cmd, self._limit, self._table, t0, self._h,
                                 self._margin, self._rw, self._stages, out, p_next, t_next)
         self.applied = out[k.OUT_APPLIED]  # set before the integration: held even when the step fails
-        if status != 0:  # fast.OK
+        if status != 0:  # fast.OK (a constant here: this runs every step)
             m = out[k.OUT_MEASURES]
             raise _fast().step_error(status, t0, theta, theta_dot, pose, self._stages, self._h, m[0], m[1],
                                      self._margin)
