@@ -7,6 +7,7 @@ them: mass and inertia >= 0, gravity two finite numbers).
 
 from __future__ import annotations
 
+import functools
 from collections.abc import Mapping
 from dataclasses import dataclass, field, replace
 from importlib import resources
@@ -185,6 +186,14 @@ def load_robot(path: str | Path | None = None) -> RobotParams:
             raise RobotParamsError(f"robot file '{p}' is not a text file") from None
         except OSError as exc:
             raise RobotParamsError(f"robot file '{p}' cannot be read: {exc.strerror}") from None
+    return _parsed(text, source)
+
+
+@functools.lru_cache(maxsize=32)
+def _parsed(text: str, source: str) -> RobotParams:
+    """The robot of a file's text, parsed and checked once per text: a study loads the same file for every run,
+    and the YAML parser costs more than a run's packing. RobotParams is immutable, so one object serves all
+    (refusals are not cached: each call raises anew)."""
     try:
         data = yaml.safe_load(text)
     except yaml.YAMLError as exc:

@@ -40,6 +40,22 @@ def test_load_robot_default_is_the_shipped_file():
         assert np.array_equal(a, b) if isinstance(a, np.ndarray) else a == b, f.name
 
 
+def test_a_file_is_parsed_once_per_text_and_refused_every_time(tmp_path):
+    path = tmp_path / "robot.yaml"
+    path.write_text(SHIPPED.read_text())
+    first = load_robot(path)
+    assert load_robot(path) is first  # immutable: one object for every run of a study
+    d = shipped_dict()
+    d["l3"] = 0.25
+    path.write_text(yaml.safe_dump(d))
+    assert load_robot(path).l3 == 0.25 and first.l3 == 0.2  # a changed file is read anew
+    d["l3"] = -1.0
+    path.write_text(yaml.safe_dump(d))
+    for _ in range(2):
+        with pytest.raises(RobotParamsError, match="'l3'"):
+            load_robot(path)
+
+
 def test_arrays_are_read_only():
     r = paper_robot()
     for a in (r.base_joints, r.platform_joint_angles, r.gravity):
