@@ -31,7 +31,7 @@ from rrr3_model.kinematics import DEFAULT_MODE, inverse_kinematics
 from rrr3_model.params import RobotParams
 
 from rrr3_sim.disturbances import Disturbance, NoDisturbance, disturbance_table
-from rrr3_sim.sensors import SensorSuite
+from rrr3_sim.sensors import CHANNELS, SensorSuite
 
 
 @dataclass(frozen=True)
@@ -182,12 +182,16 @@ class Plant:
         else:
             d = self.disturbance(s.t)
             qdd = self._acceleration(self.applied + d)
-        true = {"position": s.theta, "velocity": s.theta_dot, "effort": self.applied, "acceleration": qdd}
-        meas = self.sensors.sample(true)
+        if self.sensors.ideal:  # SensorSuite.sample's result (copies of the truth) without its two dicts
+            position, velocity, effort, acceleration = (a.copy() for a in (s.theta, s.theta_dot, self.applied, qdd))
+        else:
+            meas = self.sensors.sample({"position": s.theta, "velocity": s.theta_dot, "effort": self.applied,
+                                        "acceleration": qdd})
+            position, velocity, effort, acceleration = (meas[c] for c in CHANNELS)
         return PlantSample(
-            t=s.t, position=meas["position"], velocity=meas["velocity"], effort=meas["effort"],
-            acceleration=meas["acceleration"], true_position=s.theta.copy(), true_velocity=s.theta_dot.copy(),
-            true_effort=self.applied.copy(), true_acceleration=qdd, disturbance=d, pose=s.pose.copy(),
+            t=s.t, position=position, velocity=velocity, effort=effort, acceleration=acceleration,
+            true_position=s.theta.copy(), true_velocity=s.theta_dot.copy(), true_effort=self.applied.copy(),
+            true_acceleration=qdd, disturbance=d, pose=s.pose.copy(),
         )
 
     def saturate(self, tau_cmd: np.ndarray) -> np.ndarray:

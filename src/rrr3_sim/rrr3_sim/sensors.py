@@ -125,6 +125,11 @@ class SensorSuite:
         self._ideal = all(channel.spec.ideal for channel in self._channels.values())
 
     @property
+    def ideal(self) -> bool:
+        """Every channel ideal: each reading is a copy of its true value."""
+        return self._ideal
+
+    @property
     def specs(self) -> dict[str, SensorSpec]:
         return {name: channel.spec for name, channel in self._channels.items()}
 

@@ -128,3 +128,15 @@ def test_the_saturated_command_is_held_when_the_step_stops_at_a_singularity(back
         for _ in range(20000):
             plant.step(np.array([5.0, 5.0, -7.0]))
     np.testing.assert_array_equal(plant.applied, [4.0, 4.0, -4.0])
+
+
+def test_ideal_readings_are_fresh_copies_of_the_truth():
+    plant = Plant(paper_robot(), PlantConfig(initial_pose=POSE), ConstantDisturbance(1.5))
+    plant.step(np.array([0.4, -0.3, 0.2]))
+    s = plant.sample()
+    truth = (plant.state.theta, plant.state.theta_dot, plant.applied, s.true_acceleration)
+    for reading, true in zip((s.position, s.velocity, s.effort, s.acceleration), truth, strict=True):
+        np.testing.assert_array_equal(reading, true)
+        reading += 1.0  # a reading is the caller's to keep: the plant's state does not move with it
+    np.testing.assert_array_equal(plant.state.theta, s.true_position)
+    np.testing.assert_array_equal(plant.applied, s.true_effort)
