@@ -186,8 +186,10 @@ def _run(b: int, n: int, s: np.ndarray, joint: np.ndarray, parts: np.ndarray, se
 
 @njit(cache=True, error_model="numpy")
 def _closed_loop(n: np.ndarray, s: np.ndarray, joint: np.ndarray, parts: np.ndarray, sens: np.ndarray,
-                 consts: np.ndarray, theta0: np.ndarray, pose0: np.ndarray, sp_q: np.ndarray, sp_qd: np.ndarray,
-                 noise: np.ndarray, logs: np.ndarray, t_log: np.ndarray, last: np.ndarray, fail: np.ndarray) -> None:
+                 consts: np.ndarray, theta0: np.ndarray, pose0: np.ndarray, path: np.ndarray, sp_q: np.ndarray,
+                 sp_qd: np.ndarray, noise: np.ndarray, logs: np.ndarray, t_log: np.ndarray, last: np.ndarray,
+                 fail: np.ndarray) -> None:
+    """Every run b of the batch: its setpoints are row path[b] of sp_q, sp_qd (the runs of a path share them)."""
     max_delay = 1
     for b in range(n.shape[0]):
         for c in range(4):
@@ -195,8 +197,8 @@ def _closed_loop(n: np.ndarray, s: np.ndarray, joint: np.ndarray, parts: np.ndar
     rw, st, ch, lines = fast.rk4_workspace(), np.empty((N_ST, 3)), np.empty((4, 4, 3)), np.empty((4, max_delay, 3))
     out = np.empty((plant_kernels.N_OUT, 3))
     for b in range(n.shape[0]):
-        last[b] = _run(b, n[b], s[b], joint[b], parts[b], sens[b], consts[b], theta0[b], pose0[b], sp_q[b], sp_qd[b],
-                       noise[b], logs, t_log, fail[b], rw, st, ch, lines, out)
+        last[b] = _run(b, n[b], s[b], joint[b], parts[b], sens[b], consts[b], theta0[b], pose0[b], sp_q[path[b]],
+                       sp_qd[path[b]], noise[b], logs, t_log, fail[b], rw, st, ch, lines, out)
 
 
 fast.refresh_caches(__file__, (_sense, _run, _closed_loop), (fast, plant_kernels, disturbances))
@@ -215,7 +217,7 @@ class _Packed:
     theta0: np.ndarray
     pose0: np.ndarray
     setpoints: tuple[np.ndarray, ...]  # q, qd, qdd, pose (n, 3)
-    noise: np.ndarray  # (4, n, 3)
+    noise: np.ndarray | None  # (4, n, 3); None when no channel is noisy
 
 
 def _lowpass_a(tau: float, dt: float) -> float:
@@ -276,7 +278,7 @@ def _pack(setup: ScenarioSetup, n: int) -> _Packed:
     specs = setup.plant.sensor_specs
     sensors = np.zeros((4, N_SENSOR))
     streams = np.random.SeedSequence(int(setup.plant.params["sensors.seed"])).spawn(len(CHANNELS))
-    noise = np.zeros((4, n, 3))
+    noise = None
     for c, name in enumerate(CHANNELS):
         spec = specs.get(name)
         if spec is None:
@@ -284,6 +286,7 @@ def _pack(setup: ScenarioSetup, n: int) -> _Packed:
         sensors[c] = (spec.noise_std, spec.bias, spec.resolution, _lowpass_a(spec.lag_tau, cfg.control_period),
                       spec.delay_samples)
         if spec.noise_std > 0.0:  # SensorSuite's stream of this channel, drawn ahead (same numbers, same order)
+            noise = np.zeros((4, n, 3)) if noise is None else noise
             noise[c] = np.random.default_rng(streams[c]).standard_normal((n, 3))
     robot = setup.plant.robot
     consts = np.stack([fast.robot_constants(robot)] * 2)
@@ -306,11 +309,18 @@ def run_batch(setups: Sequence[ScenarioSetup], n_samples: int | None = None) -> 
     packed = [_pack(su, su.n_samples if n_samples is None else n_samples) for su in setups]
     big = max(p.n for p in packed)
     nb = len(packed)
-    sp = np.zeros((2, nb, big, 3))
-    noise = np.zeros((nb, 4, big, 3))
+    # One row of setpoints per path (the runs of a study share their generator's), noise only if a run has any:
+    # the batch's inputs stay a few MB instead of tens, so a chunk spends its time in the loop, not in page faults.
+    rows: dict[int, int] = {}
+    path = np.array([rows.setdefault(id(p.setpoints), len(rows)) for p in packed], dtype=np.int64)
+    sp = np.zeros((2, len(rows), big, 3))
+    for p, row in zip(packed, path, strict=True):
+        sp[0, row, :p.n], sp[1, row, :p.n] = p.setpoints[0], p.setpoints[1]
+    noisy = any(p.noise is not None for p in packed)
+    noise = np.zeros((nb, 4, big if noisy else 1, 3))  # read only where a channel's noise_std > 0
     for b, p in enumerate(packed):
-        sp[0, b, :p.n], sp[1, b, :p.n] = p.setpoints[0], p.setpoints[1]
-        noise[b, :, :p.n] = p.noise
+        if p.noise is not None:
+            noise[b, :, :p.n] = p.noise
     logs = np.empty((N_LOG, nb, big, 3))  # written up to each run's last sample, read only that far
     t_log = np.empty((nb, big))
     last = np.zeros(nb, dtype=np.int64)
@@ -319,7 +329,7 @@ def run_batch(setups: Sequence[ScenarioSetup], n_samples: int | None = None) -> 
                  np.stack([p.joint for p in packed]), np.stack([p.parts for p in packed]),
                  np.stack([p.sensors for p in packed]),
                  np.stack([p.consts for p in packed]), np.stack([p.theta0 for p in packed]),
-                 np.stack([p.pose0 for p in packed]), sp[0], sp[1], noise, logs, t_log, last, fail)
+                 np.stack([p.pose0 for p in packed]), path, sp[0], sp[1], noise, logs, t_log, last, fail)
     return [_run_data(su, p, logs[:, b], t_log[b], int(last[b]), fail[b]) for b, (su, p) in
             enumerate(zip(setups, packed, strict=True))]
 
