@@ -3,11 +3,12 @@
 from __future__ import annotations
 
 import argparse
+import multiprocessing
 import os
 import sys
 import time
 from collections.abc import Sequence
-from concurrent.futures import ProcessPoolExecutor, as_completed
+from concurrent.futures import Future, ProcessPoolExecutor, as_completed
 from dataclasses import replace
 from pathlib import Path
 
@@ -78,11 +79,20 @@ ROS_TABLE = ["| scenario | status | samples | max abs diff q (rad) | max abs dif
              "| wall (s) | domain |", "|---|---|---|---|---|---|---|---|"]
 
 
+def _read_back(sc: Scenario, mcap: str) -> tuple[RunData, dict[str, float]]:
+    """A finished run's recording as RunData, and its comparison with the offline run of its scenario."""
+    from rrr3_bringup.analysis import compare, load_run
+
+    run = load_run(Path(mcap), sc.name)
+    return run, compare(run, run_offline(load_scenario(sc), n_samples=max(len(run), 1)))
+
+
 def _ros(args: argparse.Namespace) -> int:
     """The main job: the matrix (or given scenarios) through the ROS nodes, recorded, then the report.
 
-    Exit status 0 when every run is 'completed' (or 'singular': the scenario's physics), else 1."""
-    from rrr3_bringup.analysis import compare, load_run
+    Each run's recording is read back and compared with offline in worker processes as soon as the run ends,
+    while the next runs go on. Exit status 0 when every run is 'completed' (or 'singular': the scenario's
+    physics), else 1."""
     from rrr3_bringup.experiment import RunResult, run_scenarios
 
     scenarios = [parse_scenario_name(n) for n in args.scenario] if args.scenario else paper_matrix(False)
@@ -91,43 +101,50 @@ def _ros(args: argparse.Namespace) -> int:
     out = Path(args.out)
     fixed_domain = args.domain is not None or bool(os.environ.get("ROS_DOMAIN_ID", "").strip())
     jobs = args.jobs if args.jobs is not None else (1 if fixed_domain else min(2, os.cpu_count() or 1))
+    by_name = {sc.name: sc for sc in scenarios}
     done: list[RunResult] = []
+    # Spawned, not forked: the runner's threads are running when the first worker starts.
+    readers = ProcessPoolExecutor(max_workers=max(1, jobs), mp_context=multiprocessing.get_context("spawn"))
+    read_back: dict[str, Future[tuple[RunData, dict[str, float]]]] = {}
 
     def started(name: str, domain: int) -> None:
         print(f"rrr3: {name}: ROS_DOMAIN_ID={domain} ({args.mode}, {args.layout})", file=sys.stderr, flush=True)
 
     def finished(res: RunResult) -> None:
         done.append(res)
+        if res.status != "failed":
+            read_back[res.name] = readers.submit(_read_back, by_name[res.name], str(res.mcap))
         _progress(len(done), len(scenarios), f"{res.name}: {res.status} ({res.wall_s:.1f} s)")
 
     t0 = time.perf_counter()
-    results = run_scenarios(scenarios, out / "runs", jobs=jobs, on_done=finished, on_start=started, mode=args.mode,
-                            duration=args.duration, domain_id=args.domain, layout=args.layout)
-    elapsed = time.perf_counter() - t0
-    runs: list[RunData] = []
-    lines = list(ROS_TABLE)
-    for sc, res in zip(scenarios, results, strict=True):
-        delivery = ", ".join(f"{t} " + " ".join(f"{k} {v}" for k, v in d.items() if v)
-                             for t, d in res.delivery().items()) or "0"
-        if res.status == "failed":
-            print(f"rrr3: {sc.name} failed: {res.message}", file=sys.stderr)
-            lines.append(f"| {sc.name} | failed | | | | {delivery} | {res.wall_s:.1f} | {res.domain_id} |")
-            continue
-        run = replace(load_run(res.mcap, sc.name), status=res.status, message=res.message)
-        runs.append(run)
-        d = compare(run, run_offline(load_scenario(sc), n_samples=len(run)))
-        lines.append(f"| {sc.name} | {res.status} | {len(run)} | {d['max_abs_diff_q']:.3g} | "
-                     f"{d['max_abs_diff_tau_cmd']:.3g} | {delivery} | {res.wall_s:.1f} | {res.domain_id} |")
-        if res.status == "degraded":
-            print(f"rrr3: {sc.name} degraded: {res.message}", file=sys.stderr)
+    with readers:
+        results = run_scenarios(scenarios, out / "runs", jobs=jobs, on_done=finished, on_start=started,
+                                mode=args.mode, duration=args.duration, domain_id=args.domain, layout=args.layout)
+        elapsed = time.perf_counter() - t0
+        runs: list[RunData] = []
+        lines = list(ROS_TABLE)
+        for sc, res in zip(scenarios, results, strict=True):
+            delivery = ", ".join(f"{t} " + " ".join(f"{k} {v}" for k, v in d.items() if v)
+                                 for t, d in res.delivery().items()) or "0"
+            if res.status == "failed":
+                print(f"rrr3: {sc.name} failed: {res.message}", file=sys.stderr)
+                lines.append(f"| {sc.name} | failed | | | | {delivery} | {res.wall_s:.1f} | {res.domain_id} |")
+                continue
+            run, d = read_back[sc.name].result()
+            runs.append(replace(run, status=res.status, message=res.message))
+            lines.append(f"| {sc.name} | {res.status} | {len(run)} | {d['max_abs_diff_q']:.3g} | "
+                         f"{d['max_abs_diff_tau_cmd']:.3g} | {delivery} | {res.wall_s:.1f} | {res.domain_id} |")
+            if res.status == "degraded":
+                print(f"rrr3: {sc.name} degraded: {res.message}", file=sys.stderr)
     out.mkdir(parents=True, exist_ok=True)
     text = _reports(runs, out, f"rrr3 through ROS ({args.mode})") if runs else ""
     (out / "ros_vs_offline.md").write_text("# ROS run vs offline runner, same scenario\n\n" + "\n".join(lines) + "\n")
     print(text)
     print("\n".join(lines))
     bad = [r for r in results if r.status not in ("completed", "singular")]
-    print(f"{len(results)} runs through ROS in {elapsed:.0f} s ({jobs} at a time, {args.layout}); "
-          f"{len(bad)} not completed; report in {out}/metrics.md", file=sys.stderr)
+    print(f"{len(results)} runs through ROS in {elapsed:.0f} s ({jobs} at a time, {args.layout}), report "
+          f"{time.perf_counter() - t0 - elapsed:.0f} s more; {len(bad)} not completed; report in {out}/metrics.md",
+          file=sys.stderr)
     return 1 if bad else 0
 
 
