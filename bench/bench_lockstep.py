@@ -17,7 +17,7 @@ Each part on its own isolated ROS graph (fresh ROS_DOMAIN_ID, localhost discover
     start to the end of the run (what each of the paper's 12 runs pays beyond its simulated time).
 (e) realtime, composed, recorded, for ``--realtime-seconds``: plant tick period and its error against 1 ms,
     share of ticks with a fresh command, missed deadlines, sensor-to-command latency (the controller's);
-    the loop's thread SCHED_FIFO when the OS allows it (the runner's choice, printed).
+    the loop's thread polls instead of sleeping (realtime_poll, the runner's choice for a composed loop).
 
 Absolute figures depend on the machine and its load (printed at start and end); compare the ratios.
 """
@@ -33,7 +33,7 @@ import sys
 import tempfile
 from pathlib import Path
 
-from rrr3_bringup.experiment import localhost_transport, realtime_priority_allowed, run_scenario
+from rrr3_bringup.experiment import localhost_transport, run_scenario
 from rrr3_bringup.matrix import parse_scenario_name
 from rrr3_ros.launch import NodeProcess, find_executable, isolated_env
 from rrr3_ros.node_main import READY_TEXT
@@ -158,13 +158,12 @@ def main() -> None:
           f"{', '.join(f'{w:.2f}' for w in walls)} s (median {sorted(walls)[len(walls) // 2]:.2f} s)", flush=True)
 
     if args.realtime_seconds > 0:
-        fifo = realtime_priority_allowed()
         res = run_scenario(sc, workdir / "realtime", mode="realtime", duration=args.realtime_seconds)
         plant, ctrl = res.nodes["plant_node"], res.nodes["controller_node"]
         rt = plant["realtime"]
         ticks = plant["fresh_commands"] + plant["stale_ticks"]
         print(f"(e) realtime 1 kHz, composed, recorded, {args.realtime_seconds} s, "
-              f"{'SCHED_FIFO' if fifo else 'normal scheduling (SCHED_FIFO refused)'}: status {res.status}"
+              f"polling: status {res.status}"
               f"{' (' + res.message + ')' if res.reasons else ''}\n"
               f"    plant: {rt['ticks']} ticks on time of {ticks} periods; period p50 {_ms(rt['period_p50_s'])}, "
               f"p99 {_ms(rt['period_p99_s'])}, max {_ms(rt['period_max_s'])}; |period - 1 ms| p99 "

@@ -165,7 +165,9 @@ def run_parameters(scenario: Scenario, mode: str, n_samples: int, folder: Path, 
         "controller_node": {"timing_mode": mode, "stats_file": stats["controller_node"], "min_subscribers": readers},
         "trajectory_node": {"timing_mode": mode, "stats_file": stats["trajectory_node"], "min_subscribers": readers},
     }
-    if mode == "realtime" and realtime_priority_allowed():
+    if mode == "realtime" and layout == "composed":  # the loop's thread polls: its answers come twice as fast
+        overrides["plant_node"]["realtime_poll"] = 2.0 * period
+    elif mode == "realtime" and realtime_priority_allowed():
         overrides["plant_node"]["realtime_priority"] = REALTIME_PRIORITY
     params: dict[str, dict[str, Any]] = used_parameters(scenario, overrides)
     if record is not None:

@@ -196,6 +196,8 @@ BAD: list[tuple[str, list[File | Raw | Rule], str]] = [
     ("trajectory_node", [T("min_subscribers: 4e12")], r"'trajectory_node.min_subscribers' must be an integer"),
     # what needs two parameters, or the path itself
     ("plant_node", [P("physics_dt: 0.0003")], r"'plant_node.physics_dt': .*must divide 'control_period'"),
+    ("plant_node", [P("realtime_priority: 20\nrealtime_poll: 0.002")], r"'plant_node.realtime_priority' and "
+                                                                      r"'plant_node.realtime_poll' are both > 0"),
     ("trajectory_node", [T("vertices: [0.4, 0.2, 0.6]")], r"'trajectory_node.vertices': a triangle needs 6 numbers"),
     ("trajectory_node", [T("path: rectangle")], r"'trajectory_node.vertices': a rectangle needs 8 numbers .*, got 6"),
     ("trajectory_node", [T("edge_durations: [1.0, 2.0]")], r"'trajectory_node.edge_durations' needs one value per "

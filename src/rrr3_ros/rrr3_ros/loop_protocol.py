@@ -275,10 +275,6 @@ class RealtimePlantGate:
         self.pending[stamp] = effort
         return Verdict.ACCEPTED
 
-    def holds(self, stamp: int) -> bool:
-        """Whether the command answering sample `stamp` came and waits for the tick closing its period."""
-        return stamp in self.pending
-
     def _published_once(self, stamp: int) -> bool:
         """Whether `stamp` is a recent sample stamp, or older than the window kept."""
         return not self.published_stamps or stamp < self.published_stamps[0] or stamp in self.published_stamps

@@ -2,8 +2,11 @@
 
 from __future__ import annotations
 
+import functools
 import math
+import struct
 from collections.abc import Sequence
+from typing import Any
 
 import numpy as np
 from builtin_interfaces.msg import Time
@@ -110,61 +113,100 @@ def joint_point(ns: int, names: Sequence[str], positions: np.ndarray | None = No
     return msg
 
 
-class JointStateOut:
-    """A JointState built once for fixed joints and fields; `publish` updates stamp and values in place.
+@functools.cache
+def _typestore() -> Any:
+    from rosbags.typesys import Stores, get_typestore
 
-    The float64[] fields stay the same array.array objects, written through numpy views: no message
-    or list is built per sample (the hot path of a loop at several kHz).
-    """
+    return get_typestore(Stores.ROS2_JAZZY)
+
+
+def _header(frame: str = "") -> Any:
+    t = _typestore().types
+    return t["std_msgs/msg/Header"](stamp=t["builtin_interfaces/msg/Time"](sec=_SENTINEL_SEC, nanosec=_SENTINEL_NSEC),
+                                    frame_id=frame)
+
+
+class _WireTemplate:
+    """A message serialised once to CDR, then updated in its bytes: a sample costs a few stores and a raw
+    publish (`Publisher.publish(bytes)`) instead of rclpy's Python-to-C conversion of the message (1.5-2x
+    cheaper, bench/bench_messages.py). The stamp and the float64 slots are found once by serialising
+    sentinel values. rosbags' serialiser makes the template: its CDR is exact (zero padding, no spare
+    bytes), the same bytes a publisher of the message puts on the wire (tested)."""
+
+    def __init__(self, msg: Any, typename: str, slots: Sequence[Sequence[float]]) -> None:
+        self.buf = bytearray(_typestore().serialize_cdr(msg, typename))
+        if self.buf[1] != 1:  # encapsulation CDR_LE: the offsets below are little-endian
+            raise RuntimeError("prebuilt messages need little-endian CDR")
+        self._stamp_at = _find(self.buf, struct.pack("<iI", _SENTINEL_SEC, _SENTINEL_NSEC))
+        self.views = [np.frombuffer(self.buf, dtype="<f8", count=len(s),
+                                    offset=_find(self.buf, np.asarray(s, dtype="<f8").tobytes())) for s in slots]
+
+    def fill(self, ns: int, *values: np.ndarray | Sequence[float]) -> bytes:
+        """The message stamped `ns` with one value array per slot, as CDR bytes for Publisher.publish."""
+        struct.pack_into("<iI", self.buf, self._stamp_at, *divmod(ns, 1_000_000_000))
+        for view, v in zip(self.views, values, strict=True):
+            view[:] = v
+        return bytes(self.buf)
+
+
+_SENTINEL_SEC, _SENTINEL_NSEC = 0x5EC0_0DED, 987_654_321
+
+
+def _sentinels(n: int, field: int) -> np.ndarray:
+    """n doubles no real sample carries, distinct per field (their bytes are searched for once)."""
+    return -1.0e300 * (1.0 + 0.001 * (8 * field + np.arange(n)))
+
+
+def _find(buf: bytearray, pattern: bytes) -> int:
+    at = buf.find(pattern)
+    if at < 0 or buf.find(pattern, at + 1) >= 0:
+        raise RuntimeError("prebuilt message: a sentinel is not where exactly one field is")
+    return at
+
+
+def _slots(names: Sequence[str], fields: Sequence[str], every: Sequence[str]) -> tuple[dict[str, np.ndarray], list]:
+    """Each field of `every`: sentinels if in `fields` (in that order), else empty."""
+    slots = [_sentinels(len(names), i) for i in range(len(fields))]
+    values = {f: np.zeros(0) for f in every} | dict(zip(fields, slots, strict=True))
+    return values, slots
+
+
+class JointStateOut(_WireTemplate):
+    """A JointState for fixed joints and fields; `fill(ns, *arrays)` gives its CDR bytes with new values."""
 
     def __init__(self, names: Sequence[str], fields: Sequence[str] = ("position", "velocity", "effort")) -> None:
-        self.msg = JointState()
-        self.msg.name = list(names)
-        for f in fields:
-            setattr(self.msg, f, [0.0] * len(names))
-        self.views = [np.frombuffer(getattr(self.msg, f), dtype=np.float64) for f in fields]
-
-    def fill(self, ns: int, *values: np.ndarray | Sequence[float]) -> JointState:
-        """The message stamped `ns` with one value array per field, in the order of `fields`."""
-        _stamp(self.msg, ns)
-        for view, v in zip(self.views, values, strict=True):
-            view[:] = v
-        return self.msg
+        values, slots = _slots(names, fields, ("position", "velocity", "effort"))
+        msg = _typestore().types["sensor_msgs/msg/JointState"](header=_header(), name=list(names), **values)
+        super().__init__(msg, "sensor_msgs/msg/JointState", slots)
 
 
-class JointPointOut:
-    """A one-point JointTrajectory built once (setpoints, accelerometer); `fill` updates it in place."""
+class JointPointOut(_WireTemplate):
+    """A one-point JointTrajectory (setpoints, accelerometer); `fill(ns, *arrays)` gives its CDR bytes."""
 
     def __init__(self, names: Sequence[str], fields: Sequence[str]) -> None:
-        self.msg = JointTrajectory()
-        self.msg.joint_names = list(names)
-        point = JointTrajectoryPoint()
-        for f in fields:
-            setattr(point, f, [0.0] * len(names))
-        self.msg.points = [point]
-        self.views = [np.frombuffer(getattr(point, f), dtype=np.float64) for f in fields]
-
-    def fill(self, ns: int, *values: np.ndarray | Sequence[float]) -> JointTrajectory:
-        _stamp(self.msg, ns)
-        for view, v in zip(self.views, values, strict=True):
-            view[:] = v
-        return self.msg
+        t = _typestore().types
+        values, slots = _slots(names, fields, ("positions", "velocities", "accelerations", "effort"))
+        point = t["trajectory_msgs/msg/JointTrajectoryPoint"](
+            **values, time_from_start=t["builtin_interfaces/msg/Duration"](sec=0, nanosec=0))
+        msg = t["trajectory_msgs/msg/JointTrajectory"](header=_header(), joint_names=list(names), points=[point])
+        super().__init__(msg, "trajectory_msgs/msg/JointTrajectory", slots)
 
 
-class PoseOut:
-    """A PoseStamped in `frame` built once; `fill` writes a planar pose (x, y, rotation phi about z)."""
+class PoseOut(_WireTemplate):
+    """A PoseStamped in `frame`; `fill(ns, pose)` writes a planar pose (x, y, rotation phi about z)."""
 
     def __init__(self, frame: str = WORLD_FRAME) -> None:
-        self.msg = PoseStamped()
-        self.msg.header.frame_id = frame
+        t = _typestore().types
+        (x, y), (z, w) = _sentinels(2, 0), _sentinels(2, 1)
+        pose = t["geometry_msgs/msg/Pose"](position=t["geometry_msgs/msg/Point"](x=x, y=y, z=0.0),
+                                           orientation=t["geometry_msgs/msg/Quaternion"](x=0.0, y=0.0, z=z, w=w))
+        msg = t["geometry_msgs/msg/PoseStamped"](header=_header(frame), pose=pose)
+        super().__init__(msg, "geometry_msgs/msg/PoseStamped", [[x, y], [z, w]])
 
-    def fill(self, ns: int, pose: np.ndarray | Sequence[float]) -> PoseStamped:
-        _stamp(self.msg, ns)
+    def fill(self, ns: int, *values: np.ndarray | Sequence[float]) -> bytes:
+        (pose,) = values
         x, y, phi = (float(v) for v in pose)
-        p, o = self.msg.pose.position, self.msg.pose.orientation
-        p.x, p.y = x, y
-        o.z, o.w = math.sin(0.5 * phi), math.cos(0.5 * phi)
-        return self.msg
+        return super().fill(ns, (x, y), (math.sin(0.5 * phi), math.cos(0.5 * phi)))
 
 
 def pose_stamped(ns: int, pose: np.ndarray, frame: str = WORLD_FRAME) -> PoseStamped:

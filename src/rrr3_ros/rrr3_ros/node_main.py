@@ -7,8 +7,8 @@ The contract:
 * One SIGINT or SIGTERM ends the process with status 0 well within a second plus the nodes'
   ``on_shutdown()``: the executor is driven by ``spin_once`` with a short timeout, so the Python-level
   handler runs even when no ROS work arrives (rclpy's own handlers are disabled; with them a background
-  process often stayed blocked in the wait). Before the nodes exist, the console-script entry points of
-  ``rrr3_ros.entry`` end the process at once.
+  process often stayed blocked in the wait). Before the nodes exist, the installed executables
+  (``src/<package>/bin``) end the process at once.
 * An exception while constructing a node (bad parameter, missing file) prints one line
   ``<program>: error: <message>`` on stderr, no traceback, and gives exit status 2.
 * A node ends the run by calling ``request_exit(code)`` (:class:`RunnableNode`): the loop stops before
@@ -19,8 +19,11 @@ The contract:
 * An exception escaping a callback prints its traceback, still runs every ``on_shutdown()`` and gives exit
   status 1.
 * Deadlines: a node whose ``next_deadline()`` returns a monotonic time gets ``on_deadline(now)`` called
-  at that time by the spin loop itself (not by an executor timer, whose wake-up jitter is larger): the loop
-  sleeps in the executor's wait until shortly before the deadline, then polls.
+  at that time by the spin loop itself (not by an executor timer, whose wake-up jitter is larger). Within
+  the node's ``poll_window()`` of its deadline the loop polls the executor instead of sleeping in its wait:
+  a thread woken from a sleep woke about 0.1 ms late here and ran the period's callbacks 2-3x slower
+  (caches and a vCPU gone cold). A window of a whole period keeps one core busy, as a realtime thread on
+  its own core does; worth it where the loop's nodes share the process, harmful where they need that core.
 * Work that may wait (a recorder's drain in the same process) asks :func:`spare_time` how long it may
   take now: each node's ``spare_time(now)`` says what it can spare before its next deadline (a node
   without deadlines: any), so such work never pushes a tick late nor runs ahead of the answer a tick waits for.
@@ -56,8 +59,6 @@ from rrr3_ros.rcl_params import parse_ros_args
 
 # Longest time the loop blocks in the executor wait before it looks at the stop flag again.
 SPIN_PERIOD_S = 0.05
-# Before a deadline the loop stops sleeping in the wait this early and polls instead (wake-up jitter).
-DEADLINE_POLL_S = 0.0
 # on_idle is called only when at least this much time can be spared (less is not worth a call).
 IDLE_MIN_S = 0.0001
 EXECUTORS = ("events", "single")
@@ -96,6 +97,10 @@ class RunnableNode(Node):
 
     def on_deadline(self, now: float) -> None:
         """Called by the spin loop at (just after) ``next_deadline()``."""
+
+    def poll_window(self) -> float:
+        """Seconds before ``next_deadline()`` from which the loop polls instead of sleeping (0: it sleeps)."""
+        return 0.0
 
     def spare_time(self, now: float) -> float:
         """Seconds other work in this process may take from ``now`` without delaying this node (inf: any)."""
@@ -197,7 +202,7 @@ def _spin_until_stopped(executor: Executor, nodes: Sequence[Node], stop: _StopRe
                     continue
             nearest = min(nearest, deadline)
             remaining = deadline - time.monotonic()
-            timeout = min(timeout, max(0.0, remaining - DEADLINE_POLL_S))
+            timeout = min(timeout, max(0.0, remaining - node.poll_window()))
         if idle and nearest != idled_for and nearest != math.inf:
             spare = spare_time()
             if spare >= IDLE_MIN_S:

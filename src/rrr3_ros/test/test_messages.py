@@ -4,7 +4,12 @@ from __future__ import annotations
 
 import numpy as np
 import pytest
+import rclpy
+from geometry_msgs.msg import PoseStamped
+from rclpy.context import Context
+from rclpy.executors import SingleThreadedExecutor
 from rclpy.serialization import deserialize_message, serialize_message
+from rrr3_ros.launch import isolated_env
 from rrr3_ros.messages import (
     JointOrder,
     JointPointOut,
@@ -109,16 +114,42 @@ def test_joint_order_refuses_bad_values(values: list[float], match: str) -> None
         JointOrder(NAMES).values(values, None, "joint_states.effort")
 
 
-def test_prebuilt_messages_update_in_place_and_survive_the_wire() -> None:
-    js = JointStateOut(NAMES)
+def _published_bytes(msgs: list[object]) -> list[bytes]:
+    """What a subscriber takes off the wire for each message published normally (rclpy's conversion)."""
+    context = Context()
+    rclpy.init(context=context, domain_id=int(isolated_env()["ROS_DOMAIN_ID"]))
+    try:
+        node = rclpy.create_node("wire_probe", context=context)
+        got: list[bytes] = []
+        for i, msg in enumerate(msgs):
+            topic = f"probe{i}"
+            node.create_subscription(type(msg), topic, got.append, 10, raw=True)
+            pub = node.create_publisher(type(msg), topic, 10)
+            pub.publish(msg)
+            executor = SingleThreadedExecutor(context=context)
+            executor.add_node(node)
+            while len(got) <= i:
+                executor.spin_once(timeout_sec=1.0)
+            executor.remove_node(node)
+        return got
+    finally:
+        rclpy.shutdown(context=context)
+
+
+def test_prebuilt_messages_are_the_bytes_a_publisher_sends_and_update_in_place() -> None:
     a, b, c = _vec(), _vec(), _vec()
-    first = js.fill(5, a, b, c)
-    msg = _wire(first)
-    assert list(msg.name) == list(NAMES) and stamp_ns(msg) == 5
-    assert np.array_equal(msg.position, a) and np.array_equal(msg.velocity, b) and np.array_equal(msg.effort, c)
-    second = js.fill(6, c, a, b)
-    assert second is first and np.array_equal(_wire(second).position, c)  # the same object, new values
-    acc = _wire(JointPointOut(NAMES, ("accelerations",)).fill(7, a))
-    assert stamp_ns(acc) == 7 and np.array_equal(acc.points[0].accelerations, a) and not acc.points[0].positions
+    ns = 1_700_000_000 * 1_000_000_000 + 123_456_789  # a wall-clock stamp (realtime)
     pose = np.array([0.4, 0.3, -0.7])
-    assert np.allclose(planar_pose(_wire(PoseOut().fill(8, pose))), pose, rtol=0.0, atol=1e-12)
+    js = JointStateOut(NAMES)
+    first = js.fill(5, a, b, c)
+    built = [first, js.fill(ns, c, a, b), JointStateOut(NAMES, ("effort",)).fill(7, a),
+             JointPointOut(NAMES, ("accelerations",)).fill(7, a),
+             JointPointOut(NAMES, ("positions", "velocities", "accelerations")).fill(9, a, b, c),
+             PoseOut().fill(8, pose)]
+    wire = _published_bytes([joint_state(5, NAMES, a, b, c), joint_state(ns, NAMES, c, a, b),
+                             joint_state(7, NAMES, effort=a), joint_point(7, NAMES, accelerations=a),
+                             joint_point(9, NAMES, a, b, c), pose_stamped(8, pose)])
+    assert built == wire  # byte for byte, the padding and the length too
+    msg = deserialize_message(first, JointState)  # the first bytes are untouched by the later fill
+    assert list(msg.name) == list(NAMES) and stamp_ns(msg) == 5 and np.array_equal(msg.effort, c)
+    assert np.allclose(planar_pose(deserialize_message(built[-1], PoseStamped)), pose, rtol=0.0, atol=1e-12)

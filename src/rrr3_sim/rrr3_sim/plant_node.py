@@ -89,6 +89,7 @@ class PlantNode(RunnableNode):
         self.last_k = round(p.duration / self.period) if p.duration > 0 else None
         self.min_subscribers = p.min_subscribers
         self.start_delay = p.start_delay
+        self.poll = p.realtime_poll
         self.stats_file = p.stats_file
         self.run = RunStateMachine()
         self.ledger = InputLedger()
@@ -117,6 +118,7 @@ class PlantNode(RunnableNode):
         self.out_dist = JointStateOut(self.names, ("effort",))
         self.out_true = JointStateOut(self.names)
         self.clock_msg = ClockMsg()
+        self.wire_js = self.wire_acc = self.wire_true = b""  # the current sample's and period's CDR bytes
         self.marker_every = max(1, round(MARKER_PERIOD_S / self.period))
         # The loop's inputs and outputs each have one publisher; more is another run or an intruder.
         guarded = [COMMANDS, "/joint_states", "/joint_accelerations"] + (["/clock"] if self.lockstep else [])
@@ -132,6 +134,7 @@ class PlantNode(RunnableNode):
         self.start_ns = 0  # s_0
         self.start_wall = 0.0  # monotonic time of sample 0 (realtime deadlines)
         self.deadline: float | None = None
+        self.prepared = False  # realtime: the current period closed early, sample k + 1 waits for its tick
         self.wall_start = self.wall_end = 0.0
         steady = Clock(clock_type=ClockType.STEADY_TIME)
         self.create_timer(WATCH_PERIOD_S, self.watch, clock=steady)
@@ -196,9 +199,10 @@ class PlantNode(RunnableNode):
             self.commands += 1
             if self.lockstep and self.run.state is RunState.RUNNING:
                 self.watchdog.answered()
-                self.close_period(np.array(effort))
-            elif not self.lockstep:
-                self.publish_analysis()  # the sample is answered: its analysis topics may go now
+                if self.close_period(np.array(effort)):
+                    self.send_sample()
+            elif not self.lockstep and self.deadline is not None and not self.prepared:
+                self.close_early(time.monotonic())
 
     # --- start --------------------------------------------------------------------------------
     def watch(self) -> None:
@@ -239,14 +243,15 @@ class PlantNode(RunnableNode):
         self.wall_start = self.start_wall = now
         self.get_logger().info(f"loop wired: sample 0 at stamp {self.start_ns} ns")
         self.timeout.started(now)
-        self.publish_sample()
+        self.prepare_sample()
+        self.send_sample()
         if not self.lockstep:
             self.deadline = self.start_wall + self.period
 
     # --- the periodic close of [s_k, s_k + T) ----------------------------------------------------
     def close_period(self, tau: np.ndarray) -> bool:
-        """Integrate the current period with `tau` (or hold it braked in SAFE_STOP), publish its truth,
-        then end the run or publish the next sample. False when the run ended."""
+        """Integrate the current period with `tau` (or hold it braked in SAFE_STOP), keep its truth, then end
+        the run or read the next sample (sent by send_sample). False when the run ended."""
         sample = self.sample
         assert sample is not None
         stamp = self.stamp(self.k)
@@ -260,18 +265,21 @@ class PlantNode(RunnableNode):
             self.end(RunState.SINGULAR, f"simulation stopped: {exc}")
             return False
         if self.listened["joint_states_true"]():
-            self.out_true.fill(stamp, sample.true_position, sample.true_velocity, self.plant.applied)
+            self.wire_true = self.out_true.fill(stamp, sample.true_position, sample.true_velocity, self.plant.applied)
             self.truth_due = True
         if self.last_k is not None and self.k >= self.last_k:
             self.publish_analysis()
             self.end(RunState.DONE, f"duration reached: {self.k + 1} samples")
             return False
         self.k += 1
-        self.publish_sample()  # the peers' next sample first: the controller works on it while the truth goes out
+        self.prepare_sample()
         return True
 
     def next_deadline(self) -> float | None:
         return self.deadline
+
+    def poll_window(self) -> float:
+        return self.poll
 
     def spare_time(self, now: float) -> float:
         """Realtime: how long other work in this process (a recorder's drain) may take now. Nothing while the
@@ -280,36 +288,55 @@ class PlantNode(RunnableNode):
         if self.deadline is None:
             return math.inf
         left = self.deadline - now
-        if left > 0.5 * self.period and not self.rt_gate.holds(self.stamp(self.k)):
+        if left > 0.5 * self.period and not self.prepared:
             return 0.0
         return max(0.0, left - SPARE_GUARD * self.period)
 
+    def close_early(self, now: float) -> None:
+        """Realtime: the command answering s_k came before the tick closing its period. The period is
+        integrated now, in the slack after the answer, as the tick would have done it (the command applies
+        over the whole period either way), so that the tick itself only publishes sample k + 1: the
+        controller gets its sample a plant step sooner after the tick."""
+        self.publish_analysis()  # the sample is answered: its analysis topics may go now
+        self.take_fresh(self.rt_gate.take(self.stamp(self.k)), now)
+        self.prepared = self.close_period(self.held)
+
+    def take_fresh(self, effort: tuple[float, ...] | None, now: float) -> None:
+        """Account the command of the period that closes: fresh (it is held from now on) or stale."""
+        if effort is None:
+            self.stale += 1
+            self._window_stale += 1
+            return
+        self.fresh += 1
+        self._window_fresh += 1
+        self.held = np.array(effort)
+        self.timeout.fresh(now)
+        if self.run.state is RunState.SAFE_STOP:
+            self.run.to(RunState.RUNNING, "fresh commands again")
+            self.get_logger().info("fresh commands again: leaving SAFE_STOP")
+            self.publish_diagnostics()
+
     def on_deadline(self, now: float) -> None:
-        """Realtime tick closing the period of sample k with the command answering s_k if it came in time;
-        periods whose deadline also passed (missed deadlines) are closed in turn with the command held."""
+        """Realtime tick: publish sample k + 1 if its period closed early (close_early), else close the
+        period of sample k with the command held; periods whose deadline also passed (missed deadlines) are
+        closed in turn with the command held."""
         assert self.deadline is not None
         late = now - self.deadline
         missed = int(late // self.period)
         self.ticks.tick(now, late, missed)
-        for _ in range(1 + missed):
+        closes = 1 + missed
+        if self.prepared:
+            self.prepared = False
+            self.send_sample()
+            closes -= 1
+        for _ in range(closes):
             self.publish_analysis()  # of the sample whose period closes now, if no answer let it out yet
-            effort = self.rt_gate.take(self.stamp(self.k))
-            if effort is not None:
-                self.fresh += 1
-                self._window_fresh += 1
-                self.held = np.array(effort)
-                self.timeout.fresh(now)
-                if self.run.state is RunState.SAFE_STOP:
-                    self.run.to(RunState.RUNNING, "fresh commands again")
-                    self.get_logger().info("fresh commands again: leaving SAFE_STOP")
-                    self.publish_diagnostics()
-            else:
-                self.stale += 1
-                self._window_stale += 1
+            self.take_fresh(self.rt_gate.take(self.stamp(self.k)), now)
             if self.run.state is RunState.RUNNING and self.timeout.expired(now):
                 self.enter_safe_stop(now)
             if not self.close_period(self.held):
                 return
+            self.send_sample()
         self.deadline = self.start_wall + (self.k + 1) * self.period
 
     def enter_safe_stop(self, now: float) -> None:
@@ -336,17 +363,20 @@ class PlantNode(RunnableNode):
     def stamp(self, k: int) -> int:
         return self.start_ns + k * self.period_ns
 
-    def publish_sample(self) -> None:
-        """Read the sensors for sample k and publish it. The analysis-only topics follow (publish_analysis):
-        lockstep at once; realtime once the sample is answered (or at the next tick), so that nothing comes
-        between the sample and its answer in a composed process."""
+    def prepare_sample(self) -> None:
+        """Read the sensors for sample k and build its messages (sent by send_sample)."""
         s = self.plant.sample()
         self.sample = s
         ns = self.stamp(self.k)
         self.clock_msg.clock.sec, self.clock_msg.clock.nanosec = divmod(ns, 1_000_000_000)
-        self.out_js.fill(ns, s.position, s.velocity, s.effort)
-        self.out_acc.fill(ns, s.acceleration)
-        (self.lock_gate if self.lockstep else self.rt_gate).published(ns)
+        self.wire_js = self.out_js.fill(ns, s.position, s.velocity, s.effort)
+        self.wire_acc = self.out_acc.fill(ns, s.acceleration)
+
+    def send_sample(self) -> None:
+        """Publish sample k. The analysis-only topics follow (publish_analysis): lockstep at once; realtime
+        once the sample is answered (or at the next tick), so that nothing comes between the sample and its
+        answer in a composed process."""
+        (self.lock_gate if self.lockstep else self.rt_gate).published(self.stamp(self.k))
         self.publish_loop_topics()
         self.watchdog.sent(time.monotonic())
         self.sample_due = True
@@ -358,7 +388,7 @@ class PlantNode(RunnableNode):
         the current sample (each once)."""
         if self.truth_due:
             self.truth_due = False
-            self._send("joint_states_true", self.pub_true, self.out_true.msg)
+            self._send("joint_states_true", self.pub_true, self.wire_true)
         if not self.sample_due:
             return
         self.sample_due = False
@@ -378,8 +408,8 @@ class PlantNode(RunnableNode):
         joint_states last: it completes the controller's sample, and the trajectory's work on it comes after."""
         if self.pub_clock is not None and self.listened["clock"]():  # sim-time followers: viewers, a recorder
             self._send("clock", self.pub_clock, self.clock_msg)
-        self._send("joint_accelerations", self.pub_acc, self.out_acc.msg)
-        self._send("joint_states", self.pub_js, self.out_js.msg)
+        self._send("joint_accelerations", self.pub_acc, self.wire_acc)
+        self._send("joint_states", self.pub_js, self.wire_js)
 
     # --- diagnostics and summary ------------------------------------------------------------------
     def loop_values(self) -> dict[str, object]:

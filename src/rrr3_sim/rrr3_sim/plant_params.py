@@ -114,6 +114,9 @@ class PlantParams(ParamGroup):
                                 "long, wall s", min=0.1, max=3600.0)
     realtime_priority: int = param(0, "realtime: SCHED_FIFO priority of the plant's tick loop (0 = normal "
                                    "scheduling)", min=0, max=99)
+    realtime_poll: float = param(0.0, "realtime: the tick loop polls instead of sleeping this long before each "
+                                 "tick, s (>= the period: it never sleeps and keeps a core busy; for a composed "
+                                 "loop, where the answer then comes about twice as fast)", min=0.0, max=1.0)
     backend: str = param("numba", "dynamics backend: numba (compiled) or numpy (the reference)", choices=BACKENDS)
     duration: float = param(0.0, "stop the simulation at this time, s (0 = run until stopped)", min=0.0, max=T_MAX)
     disturbance: DisturbanceParams = group(DisturbanceParams)
@@ -162,6 +165,9 @@ def plant_setup(values: Mapping[str, Any]) -> PlantSetup:
     """Build the plant's parts from its parameters: a PlantParams, or a mapping of ROS names (checked here;
     ParamError naming the parameter)."""
     p = values if isinstance(values, PlantParams) else PlantParams.from_values(values, "plant_node")
+    if p.realtime_priority and p.realtime_poll:
+        raise ParamError("parameters 'plant_node.realtime_priority' and 'plant_node.realtime_poll' are both > 0: the "
+                         "kernel throttles a SCHED_FIFO thread that polls (50 ms of every second); use one of them")
     try:
         robot = load_robot(p.robot_file or None).with_gravity(p.gravity)
     except RobotParamsError as exc:
