@@ -90,8 +90,10 @@ def _read_back(sc: Scenario, mcap: str) -> tuple[RunData, dict[str, float]]:
 def _ros(args: argparse.Namespace) -> int:
     """The main job: the matrix (or given scenarios) through the ROS nodes, recorded, then the report.
 
-    Each run's recording is read back and compared with offline in worker processes as soon as the run ends,
-    while the next runs go on. Exit status 0 when every run is 'completed' (or 'singular': the scenario's
+    Lockstep: two runs at a time, and each run's recording is read back and compared with offline in worker
+    processes as soon as the run ends, while the next runs go on (its result cannot depend on the load).
+    Realtime: one run at a time, read back after the last (a realtime loop keeps a core busy; anything beside
+    it costs it fresh commands). Exit status 0 when every run is 'completed' (or 'singular': the scenario's
     physics), else 1."""
     from rrr3_bringup.experiment import RunResult, run_scenarios
 
@@ -100,12 +102,14 @@ def _ros(args: argparse.Namespace) -> int:
         scenarios += paper_matrix(True)
     out = Path(args.out)
     fixed_domain = args.domain is not None or bool(os.environ.get("ROS_DOMAIN_ID", "").strip())
-    jobs = args.jobs if args.jobs is not None else (1 if fixed_domain else min(2, os.cpu_count() or 1))
+    realtime = args.mode == "realtime"
+    jobs = args.jobs if args.jobs is not None else (1 if fixed_domain or realtime else min(2, os.cpu_count() or 1))
     by_name = {sc.name: sc for sc in scenarios}
     done: list[RunResult] = []
     # Spawned, not forked: the runner's threads are running when the first worker starts.
     readers = ProcessPoolExecutor(max_workers=max(1, jobs), mp_context=multiprocessing.get_context("spawn"))
     read_back: dict[str, Future[tuple[RunData, dict[str, float]]]] = {}
+    later: list[RunResult] = []  # realtime: read back once the loop no longer runs
 
     def started(name: str, domain: int) -> None:
         print(f"rrr3: {name}: ROS_DOMAIN_ID={domain} ({args.mode}, {args.layout})", file=sys.stderr, flush=True)
@@ -113,7 +117,10 @@ def _ros(args: argparse.Namespace) -> int:
     def finished(res: RunResult) -> None:
         done.append(res)
         if res.status != "failed":
-            read_back[res.name] = readers.submit(_read_back, by_name[res.name], str(res.mcap))
+            if realtime:
+                later.append(res)
+            else:
+                read_back[res.name] = readers.submit(_read_back, by_name[res.name], str(res.mcap))
         _progress(len(done), len(scenarios), f"{res.name}: {res.status} ({res.wall_s:.1f} s)")
 
     t0 = time.perf_counter()
@@ -121,6 +128,8 @@ def _ros(args: argparse.Namespace) -> int:
         results = run_scenarios(scenarios, out / "runs", jobs=jobs, on_done=finished, on_start=started,
                                 mode=args.mode, duration=args.duration, domain_id=args.domain, layout=args.layout)
         elapsed = time.perf_counter() - t0
+        for res in later:
+            read_back[res.name] = readers.submit(_read_back, by_name[res.name], str(res.mcap))
         runs: list[RunData] = []
         lines = list(ROS_TABLE)
         for sc, res in zip(scenarios, results, strict=True):
@@ -227,7 +236,7 @@ def main(argv: Sequence[str] | None = None) -> int:
     ros.add_argument("--domain", type=int, default=None,
                      help="ROS domain of every run (default: $ROS_DOMAIN_ID, else a fresh domain per run)")
     ros.add_argument("--jobs", type=int, default=None,
-                     help="runs at a time, each on its own domain (default: 2, or 1 with a fixed domain)")
+                     help="runs at a time, each on its own domain (default: 2; 1 with a fixed domain or in realtime)")
     ros.add_argument("--out", default="results/paper", help="results folder (default results/paper)")
     ros.set_defaults(func=_ros)
     ana = sub.add_parser("analyse", help="metrics, figures and loop diagnostics from MCAP recordings")
