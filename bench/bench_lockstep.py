@@ -18,6 +18,7 @@ Each part on its own isolated ROS graph (fresh ROS_DOMAIN_ID, localhost discover
 (e) realtime, composed, recorded, for ``--realtime-seconds``: plant tick period and its error against 1 ms,
     share of ticks with a fresh command, missed deadlines, sensor-to-command latency (the controller's);
     the loop's thread polls instead of sleeping (realtime_poll, the runner's choice for a composed loop).
+(f) realtime as (e) without the recorder (loop_container with the three nodes only): what the recorder costs.
 
 Absolute figures depend on the machine and its load (printed at start and end); compare the ratios.
 """
@@ -50,11 +51,12 @@ def _positive(text: str) -> float:
     return value
 
 
-def _plant_overrides(workdir: Path, tag: str, seconds: float, mode: str, readers: int) -> Path:
-    """A parameter layer for the run: duration, stats files, readers to wait for."""
+def _plant_overrides(workdir: Path, tag: str, seconds: float, mode: str, readers: int, poll: float = 0.0) -> Path:
+    """A parameter layer for the run: duration, stats files, readers to wait for, realtime polling."""
     f = workdir / f"{tag}.yaml"
     f.write_text(
         f"plant_node:\n  ros__parameters:\n    duration: {seconds}\n    timing_mode: {mode}\n"
+        f"    realtime_poll: {poll}\n"
         f"    min_subscribers: {readers}\n    stats_file: {workdir / (tag + '_plant.json')}\n"
         f"controller_node:\n  ros__parameters:\n    timing_mode: {mode}\n"
         f"    stats_file: {workdir / (tag + '_controller.json')}\n"
@@ -82,9 +84,11 @@ def lockstep_separate(workdir: Path, scenario: str, seconds: float) -> dict[str,
     return _stats(workdir, "sep")
 
 
-def lockstep_composed(workdir: Path, scenario: str, seconds: float, record: bool) -> dict[str, dict]:
-    tag = "comp_rec" if record else "comp"
-    files = [*parse_scenario_name(scenario).param_files, _plant_overrides(workdir, tag, seconds, "lockstep", 2)]
+def lockstep_composed(workdir: Path, scenario: str, seconds: float, record: bool,
+                      mode: str = "lockstep") -> dict[str, dict]:
+    tag = ("comp_rec" if record else "comp") + ("_rt" if mode == "realtime" else "")
+    poll = 0.002 if mode == "realtime" else 0.0  # as the runner's composed realtime
+    files = [*parse_scenario_name(scenario).param_files, _plant_overrides(workdir, tag, seconds, mode, 2, poll)]
     nodes = "plant_node,controller_node,trajectory_node"
     if record:
         rec = workdir / f"{tag}_recorder.yaml"
@@ -174,6 +178,12 @@ def main() -> None:
               f"    controller: sensor-to-command latency p50 {_ms(ctrl['loop']['latency_p50_s'])}, "
               f"p99 {_ms(ctrl['loop']['latency_p99_s'])}, max {_ms(ctrl['loop']['latency_max_s'])}; "
               f"compute mean {_ms(ctrl['loop']['compute_mean_s'])}", flush=True)
+        bare_rt = lockstep_composed(workdir, args.scenario, args.realtime_seconds, record=False, mode="realtime")
+        p, c = bare_rt["plant"], bare_rt["controller"]
+        print(f"(f) the same without the recorder: fresh command on "
+              f"{100 * p['fresh_commands'] / max(p['fresh_commands'] + p['stale_ticks'], 1):.2f}% of ticks; "
+              f"missed deadlines {p['realtime']['missed_deadlines']}; latency p50 {_ms(c['loop']['latency_p50_s'])}, "
+              f"p99 {_ms(c['loop']['latency_p99_s'])}", flush=True)
     print("load average at end: {:.2f} {:.2f} {:.2f}".format(*os.getloadavg()))
     print(f"work directory: {workdir}")
 

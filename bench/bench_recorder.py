@@ -161,7 +161,7 @@ def run_process(rate: float, seconds: float, workdir: Path) -> Result:
         rec.wait_for_log(READY_TEXT)
         with NodeProcess([sys.executable, os.path.abspath(__file__), "--node", "loop"],
                          workdir / f"pub_{int(rate)}.log", env=env,
-                         parameters={"rate_hz": rate, "seconds": seconds}) as pub:
+                         parameters={"rate_hz": float(rate), "seconds": float(seconds)}) as pub:
             pub.wait(timeout=seconds + 60.0)
             line = next((ln for ln in pub.log_text().splitlines() if "published " in ln), "")
             if not line:
@@ -186,7 +186,7 @@ def run_inprocess(rate: float, seconds: float, workdir: Path) -> Result:
             Parameter("output", value=str(out)), Parameter("topics", value=[*LOOP_TOPICS, MARKERS]),
             Parameter("discovery_period_s", value=0.05)])
         pub = LoopPublisher(context=context, parameter_overrides=[
-            Parameter("rate_hz", value=rate), Parameter("seconds", value=seconds)])
+            Parameter("rate_hz", value=float(rate)), Parameter("seconds", value=float(seconds))])
         executor = EventsExecutor(context=context)
         executor.add_node(rec)
         executor.add_node(pub)

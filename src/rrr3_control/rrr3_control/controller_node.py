@@ -16,11 +16,9 @@ different messages for one stamp) is refused and counted. In realtime, sensor da
 
 from __future__ import annotations
 
-import json
 import sys
 import time
 from collections.abc import Callable
-from pathlib import Path
 from typing import Any
 
 import numpy as np
@@ -232,9 +230,7 @@ class ControllerNode(RunnableNode):
         summary = {"node": "controller_node", "mode": self.ctrl.mode.value, "stale": self.stale,
                    "loop": self.stats.total(), **self.loop_values(window=False), "ledger": self.ledger.summary(),
                    "published": self.published}
-        self.get_logger().info(f"exit: {json.dumps(summary)}")
-        if self.stats_file:
-            Path(self.stats_file).write_text(json.dumps(summary, indent=2))
+        self.report_exit(summary, self.stats_file)
 
 
 def _only_point(msg: JointTrajectory, what: str) -> Any:

@@ -116,15 +116,17 @@ def _bias(g: LegGeometry, pose_dot: np.ndarray, theta_dot: np.ndarray) -> np.nda
     )
 
 
+def _motion(robot: RobotParams, pose: Any, theta: Any, rates: dict[str, Any]) -> tuple[LegGeometry, ...]:
+    """The leg geometry at (pose, theta) and the checked rate arrays (the entry check of the two maps below)."""
+    g = leg_geometry(robot, as_array("pose", pose, 3), as_array("theta", theta, 3))
+    return (g, *(as_array(name, value, 3) for name, value in rates.items()))
+
+
 def joint_acceleration(
     robot: RobotParams, pose: Any, theta: Any, pose_dot: Any, pose_ddot: Any
 ) -> tuple[np.ndarray, np.ndarray]:
     """(thetadot, thetaddot) for a task motion: B thetaddot = A xddot + b(x, xdot, thetadot)."""
-    pose = as_array("pose", pose, 3)
-    theta = as_array("theta", theta, 3)
-    xd = as_array("pose_dot", pose_dot, 3)
-    xdd = as_array("pose_ddot", pose_ddot, 3)
-    g = leg_geometry(robot, pose, theta)
+    g, xd, xdd = _motion(robot, pose, theta, {"pose_dot": pose_dot, "pose_ddot": pose_ddot})
     bd = cross2(g.a, g.d)
     _check_serial(bd, robot)
     am = _a_matrix(g)
@@ -137,11 +139,7 @@ def task_acceleration(
     robot: RobotParams, pose: Any, theta: Any, theta_dot: Any, theta_ddot: Any
 ) -> tuple[np.ndarray, np.ndarray]:
     """(xdot, xddot) for a joint motion: A xddot = B thetaddot - b."""
-    pose = as_array("pose", pose, 3)
-    theta = as_array("theta", theta, 3)
-    td = as_array("theta_dot", theta_dot, 3)
-    tdd = as_array("theta_ddot", theta_ddot, 3)
-    g = leg_geometry(robot, pose, theta)
+    g, td, tdd = _motion(robot, pose, theta, {"theta_dot": theta_dot, "theta_ddot": theta_ddot})
     am = _a_matrix(g)
     bd = cross2(g.a, g.d)
     check_parallel(robot, am)

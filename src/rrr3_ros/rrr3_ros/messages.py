@@ -70,6 +70,13 @@ def _floats(values: Sequence[float] | np.ndarray) -> list[float]:
     return np.asarray(values, dtype=float).tolist()
 
 
+def _set_floats(msg: Any, **fields: np.ndarray | None) -> None:
+    """Set each float64[] field given (None: left empty)."""
+    for name, values in fields.items():
+        if values is not None:
+            setattr(msg, name, _floats(values))
+
+
 def stamp_ns(msg: JointState | JointTrajectory | PoseStamped) -> int:
     """A message's header stamp in integer nanoseconds."""
     stamp = msg.header.stamp
@@ -87,12 +94,7 @@ def joint_state(ns: int, names: Sequence[str], position: np.ndarray | None = Non
     msg = JointState()
     _stamp(msg, ns)
     msg.name = list(names)
-    if position is not None:
-        msg.position = _floats(position)
-    if velocity is not None:
-        msg.velocity = _floats(velocity)
-    if effort is not None:
-        msg.effort = _floats(effort)
+    _set_floats(msg, position=position, velocity=velocity, effort=effort)
     return msg
 
 
@@ -103,12 +105,7 @@ def joint_point(ns: int, names: Sequence[str], positions: np.ndarray | None = No
     _stamp(msg, ns)
     msg.joint_names = list(names)
     pt = JointTrajectoryPoint()
-    if positions is not None:
-        pt.positions = _floats(positions)
-    if velocities is not None:
-        pt.velocities = _floats(velocities)
-    if accelerations is not None:
-        pt.accelerations = _floats(accelerations)
+    _set_floats(pt, positions=positions, velocities=velocities, accelerations=accelerations)
     msg.points = [pt]
     return msg
 

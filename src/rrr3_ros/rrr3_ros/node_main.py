@@ -41,6 +41,7 @@ from __future__ import annotations
 
 import ctypes
 import gc
+import json
 import math
 import os
 import signal
@@ -48,6 +49,7 @@ import sys
 import time
 import traceback
 from collections.abc import Callable, Sequence
+from pathlib import Path
 from types import FrameType
 
 import rclpy
@@ -90,6 +92,12 @@ class RunnableNode(Node):
 
     def on_shutdown(self) -> None:
         """Called once after spinning stops; override to release resources."""
+
+    def report_exit(self, summary: dict[str, object], stats_file: str = "") -> None:
+        """Log the node's end-of-run summary as one JSON line, and write it to `stats_file` if one is given."""
+        self.get_logger().info(f"exit: {json.dumps(summary)}")
+        if stats_file:
+            Path(stats_file).write_text(json.dumps(summary, indent=2))
 
     def next_deadline(self) -> float | None:
         """Monotonic time (s) at which ``on_deadline`` is due, or None (no deadline)."""

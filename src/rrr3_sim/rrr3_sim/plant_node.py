@@ -22,12 +22,10 @@ the period of the sample at `duration` (exit 0), at the singularity margin (exit
 
 from __future__ import annotations
 
-import json
 import math
 import os
 import sys
 import time
-from pathlib import Path
 from typing import Any
 
 import numpy as np
@@ -469,9 +467,7 @@ class PlantNode(RunnableNode):
                    "published": {("/" + k): v for k, v in self.published.items()}}
         if not self.lockstep:
             summary["realtime"] = self.ticks.total()
-        self.get_logger().info(f"exit: {json.dumps(summary)}")
-        if self.stats_file:
-            Path(self.stats_file).write_text(json.dumps(summary, indent=2))
+        self.report_exit(summary, self.stats_file)
 
 
 def main(args: list[str] | None = None) -> None:

@@ -13,9 +13,7 @@ An unreachable or near-singular path is refused at start-up (exit status 2, the 
 
 from __future__ import annotations
 
-import json
 import sys
-from pathlib import Path
 
 import numpy as np
 from geometry_msgs.msg import PoseStamped
@@ -119,9 +117,7 @@ class TrajectoryNode(RunnableNode):
     def on_shutdown(self) -> None:
         summary = {"node": "trajectory_node", "done": self.announced, "ledger": self.ledger.summary(),
                    "published": self.published}
-        self.get_logger().info(f"exit: {json.dumps(summary)}")
-        if self.stats_file:
-            Path(self.stats_file).write_text(json.dumps(summary, indent=2))
+        self.report_exit(summary, self.stats_file)
 
 
 def main(args: list[str] | None = None) -> None:
