@@ -30,10 +30,11 @@ from rrr3_model.params import RobotParams
 TorqueInput = np.ndarray | Callable[[float], np.ndarray]
 DEFAULT_MARGIN = 0.02  # singularity measure (0 singular, 1 isotropic) at which integration stops
 # The smallest margin allowed. Near a parallel singularity two assembly modes of the platform come together;
-# with margin 0 the integration steps past it, Newton's forward kinematics converges onto the other mode and
-# the run goes on 0.36-2.8 rad from the truth without a word. Measured (four falls into a singularity under
-# gravity, the 1 ms step against a 10 us reference): from margin 0.002 on both stop at the same sample with
-# |theta| agreeing to 1e-7 rad; below it the 1 ms step crosses a dip the reference stops at. 0.005 keeps 2.5x.
+# with margin 0 only the failure of Newton's forward kinematics stops a run, at a point that depends on the
+# step. Measured by bench/singularity_margin.py (the six PID falls of the gravity set, the 1 ms step against a
+# 10 us reference, closed loop): from margin 0.002 on both stop in the same period with |theta| agreeing to 1e-7
+# rad; below it the 1 ms step crosses a dip the reference stops at and goes on (up to 564 periods, 0.17 rad).
+# 0.005 keeps 2.5x.
 MIN_MARGIN = 0.005
 BACKENDS = ("auto", "numpy", "numba")
 
