@@ -70,9 +70,8 @@ def check_margin(margin: float) -> None:
     """The singularity margin of `rk4_step`: in [MIN_MARGIN, 1) (a measure is 0 at a singularity, 1 at best)."""
     if not (MIN_MARGIN <= margin < 1.0):
         raise ValueError(
-            f"'margin' must lie in [{MIN_MARGIN}, 1), got {margin!r}: below {MIN_MARGIN} a 1 ms step can cross the "
-            "region where two assembly modes nearly meet, and the forward kinematics then tracks the other one "
-            "(a mechanism that does not exist) instead of stopping"
+            f"'margin' must lie in [{MIN_MARGIN}, 1), got {margin!r}: below it a 1 ms step can run past the point near "
+            "a singularity where a finer step stops, and where it stops then depends on the step"
         )
 
 

@@ -171,5 +171,5 @@ def test_stretched_leg_is_reachable_only_up_to_full_length(robot):
 
 @pytest.mark.parametrize("margin", [0.0, 0.001, 0.00499])
 def test_rk4_margin_below_the_safe_minimum_is_refused_with_the_reason(robot, margin):
-    with pytest.raises(ValueError, match=r"'margin' must lie in \[0.005, 1\).*tracks the other one"):
+    with pytest.raises(ValueError, match=r"'margin' must lie in \[0.005, 1\).*where it stops then depends on the step"):
         integrate.rk4_step(robot, state(robot), np.zeros(3), 1e-3, margin=margin, backend=BACKEND)

@@ -98,8 +98,8 @@ class PlantParams(ParamGroup):
                                             length=3, min=-10.0, max=10.0)
     working_mode: tuple[int, ...] = param([1, 1, 1], "elbow sign per leg (theta = alpha + s psi)", length=3,
                                           choices=(-1, 1))
-    singularity_margin: float = param(0.02, "stop when a singularity measure falls below this (>= 0.005: below it "
-                                      "a step can cross onto another assembly mode)", min=0.005, max=0.99)
+    singularity_margin: float = param(0.02, "stop when a singularity measure falls below this (>= 0.005: below 0.002 "
+                                      "the 1 ms step runs past where a finer step stops)", min=0.005, max=0.99)
     command_timeout: float = param(0.1, "realtime: wall s without a fresh command before SAFE_STOP (zero torque, "
                                    "brakes on; lockstep waits instead, see peer_timeout)", min=1e-3, max=3600.0)
     min_subscribers: int = param(1, "joint_states readers to wait for before the first sample",
