@@ -142,6 +142,31 @@ def test_second_controller_is_refused_and_the_run_is_marked(nodes, probe) -> Non
     loop.assert_equals_offline(commands=False)  # the probe also heard the intruder's (refused) commands
 
 
+def test_forged_samples_far_ahead_or_off_the_grid_are_refused_by_every_reader(nodes, probe) -> None:
+    """joint_states stamped 1000 s ahead, off the grid or negative, each from a publisher that comes and goes
+    at once (it may be gone before the readers look at the publisher count): the trajectory and the controller
+    refuse them as implausible, the path does not jump to its end, the run equals offline."""
+    loop = Loop(nodes, probe, 0.5)
+    loop.wait_samples(20)
+    with probe.lock:
+        now = max(s for s, _ in loop.js.rows)
+    for stamp in (now + 1000 * 10**9, now + T_NS // 2, -5 * T_NS):
+        pub = probe.node.create_publisher(JointState, "joint_states", data_qos())
+        probe.wait_for(lambda p=pub: p.get_subscription_count() >= 2, 10.0, "the readers to match the forger")
+        pub.publish(joint_state(stamp, NAMES, np.zeros(3), np.zeros(3), np.zeros(3)))
+        time.sleep(0.05)
+        probe.node.destroy_publisher(pub)
+    loop.finish()
+    traj, ctrl = nodes.stats("trajectory_node"), nodes.stats("controller_node")
+    refused = sum(v for k, v in traj["ledger"]["refused"].items() if k.startswith("/joint_states"))
+    # Each forged one refused: as implausible, or as from a foreign publisher while the forger is seen (the
+    # plant's own samples are refused then too; lockstep resends them).
+    assert refused >= 3, traj["ledger"]
+    assert sum(v for k, v in ctrl["ledger"]["refused"].items() if k.startswith("/joint_states")) >= 3, ctrl["ledger"]
+    assert traj["done"] is False  # the path (7.5 s) was not run to its end by a stamp 1000 s ahead
+    loop.assert_equals_offline()
+
+
 def test_foreign_clock_is_detected(ros_env, tmp_path, probe) -> None:
     """Someone else publishes /clock during a lockstep run: the plant (which owns /clock) records the
     foreign publisher and the run is 'degraded', not 'completed'."""

@@ -15,8 +15,9 @@ Only what the loop could have accepted is read. The window and the rows:
 
 Every message is checked before it is used: joint names (reordered to the run's order, `rrr3.joint_names`
 or the first valid `/joint_states`), sizes, finiteness, one trajectory point, a stamp on the grid. Resent
-samples (same stamp, same values) collapse into one; of conflicting ones (same stamp, other values) the
-first received is kept. Everything set aside is counted per topic in `RunData.audit` (reasons in
+samples (same stamp, same values) collapse into one; of conflicting commands (same stamp, other values)
+the one the plant applied is kept (`/joint_states_true` effort; NaN when none is), of other conflicting
+messages the first received. Everything set aside is counted per topic in `RunData.audit` (reasons in
 `run_data.REJECTED` and `NOTED`), with what the recorder itself could not record; the report states it.
 """
 
@@ -26,7 +27,7 @@ import itertools
 import math
 from collections import Counter, defaultdict
 from collections.abc import Mapping, Sequence
-from dataclasses import dataclass
+from dataclasses import dataclass, field
 from pathlib import Path
 from typing import Any
 
@@ -174,6 +175,8 @@ class Series:
     ks: np.ndarray
     vals: np.ndarray
     audit: Counter[str]
+    # Samples whose messages conflicted: every distinct value received for it, the kept one first.
+    conflicts: dict[int, list[np.ndarray]] = field(default_factory=dict)
 
     def column(self, rows: np.ndarray) -> tuple[np.ndarray, int]:
         """Values at the rows' sample indices (NaN where none), and how many rows had none."""
@@ -225,12 +228,37 @@ def _series(messages: Sequence[Any], spec: TopicSpec, order: JointOrder, grid: G
     k_arr, vals = np.asarray(ks, dtype=np.int64)[finite], vals[finite]
     unique, first = np.unique(k_arr, return_index=True)  # first = the earliest received of each sample
     later = np.setdiff1d(np.arange(len(k_arr)), first)
+    conflicts: dict[int, list[np.ndarray]] = {}
     if len(later):
         kept = vals[first[np.searchsorted(unique, k_arr[later])]]
         same = np.all(vals[later] == kept, axis=(1, 2))
         audit["resent"] += int(np.count_nonzero(same))
         audit["conflicting"] += int(np.count_nonzero(~same))
-    return Series(unique, vals[first], audit)
+        for i, keep in zip(later[~same], kept[~same], strict=True):
+            seen = conflicts.setdefault(int(k_arr[i]), [keep])
+            if not any(np.array_equal(vals[i], v) for v in seen):
+                seen.append(vals[i])
+    return Series(unique, vals[first], audit, conflicts)
+
+
+def _applied_command(cmd: np.ndarray, rows: np.ndarray, conflicts: dict[int, list[np.ndarray]],
+                     applied: np.ndarray) -> int:
+    """Where commands for one sample conflicted, keep (in place) the one the plant applied over that period
+    (`/joint_states_true` effort), not the first received: a refused forgery may have come first. Rows where
+    none of them is the applied torque become NaN. How many rows had no applied candidate."""
+    unresolved = 0
+    for k, candidates in conflicts.items():
+        hits = np.flatnonzero(rows == k)
+        if not len(hits):
+            continue
+        at = int(hits[0])
+        match = [c for c in candidates if np.array_equal(c[0], applied[at])]
+        if match:
+            cmd[at] = match[0]
+        else:
+            cmd[at] = np.nan
+            unresolved += 1
+    return unresolved
 
 
 def _run_joint_names(custom: Mapping[str, str], joint_states: Sequence[Any]) -> tuple[str, ...]:
@@ -286,6 +314,8 @@ def load_run(path: str | Path, name: str | None = None) -> RunData:
         if topic in audit:
             audit[topic]["not_recorded"] += loss["missed"] + loss["before_first"] + loss["too_large"]
     js, true, sp = cols[JOINT_STATES], cols[TRUE_STATES], cols[SETPOINT]
+    audit["/joint_commands"]["conflicting_unresolved"] += _applied_command(
+        cols["/joint_commands"], rows, series["/joint_commands"].conflicts, true[:, 2])
 
     def first(topic: str) -> np.ndarray:
         return cols[topic][:, 0, :]

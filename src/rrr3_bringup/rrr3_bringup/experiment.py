@@ -44,9 +44,11 @@ from rrr3_bringup.offline import Scenario, load_scenario
 MODES = ("lockstep", "realtime")
 LAYOUTS = ("composed", "separate")
 # Per sample, each of these carries the sample's stamp exactly once (the analysed rows).
-SAMPLE_TOPICS = ("/platform_pose", "/disturbance", "/joint_states_true", "/afc_estimate")
+# The plant's analysis topics: one message per sample, exactly (the controller's /afc_estimate goes with each
+# answer, resends included, so it is checked against what the controller published, as every topic is).
+SAMPLE_TOPICS = ("/platform_pose", "/disturbance", "/joint_states_true")
 RECORD_TOPICS = ("/joint_states", "/joint_accelerations", "/joint_setpoint", "/desired_pose", "/joint_commands",
-                 *SAMPLE_TOPICS, "/trajectory_done", "/diagnostics", "/mechanism_markers")
+                 *SAMPLE_TOPICS, "/afc_estimate", "/trajectory_done", "/diagnostics", "/mechanism_markers")
 LOOP_NODES = ("plant_node", "controller_node", "trajectory_node")
 _SPECS = {"plant_node": PLANT_PARAMS, "controller_node": CONTROLLER_PARAMS, "trajectory_node": TRAJECTORY_PARAMS}
 _PACKAGES = {"plant_node": "rrr3_sim", "controller_node": "rrr3_control", "trajectory_node": "rrr3_trajectory"}

@@ -15,7 +15,8 @@ import numpy as np
 # RunData.audit's reasons: messages refused as the loop would refuse them; values lacking (no message for a
 # sample, not recorded, topic absent); and what is only noted (a setpoint held from the sample before, a
 # resend collapsed, a message beyond the analysed window or for a sample the plant did not record).
-REJECTED = ("wrong_names", "wrong_size", "non_finite", "no_point", "off_grid", "before_start", "conflicting")
+REJECTED = ("wrong_names", "wrong_size", "non_finite", "no_point", "off_grid", "before_start", "conflicting",
+            "conflicting_unresolved")
 LACKING = ("missing", "not_recorded", "absent")
 NOTED = ("held", "resent", "outside_window", "unmatched")
 

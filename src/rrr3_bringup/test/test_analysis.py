@@ -87,6 +87,8 @@ def test_forged_resent_and_lost_messages_are_set_aside_and_counted(tmp_path, run
     rec.add(13, "/joint_setpoint", msgs.trajectory(s(13), points=0))
     rec.add(14, "/platform_pose", msgs.pose(s(14) + 500_000, [1.0, 1.0, 1.0]))  # half a period off the grid
     rec.add(20, "/joint_commands", msgs.joint_state(s(20), effort=[5.0, 5.0, 5.0]))  # after the real one
+    # Before the real one (the plant refused it): the command kept is the one the plant applied.
+    rec.add(29, "/joint_commands", msgs.joint_state(s(30), effort=[7.0, 7.0, 7.0]))
     rec.add(21, "/joint_states", msgs.joint_state(-s(21) - 10**9, position=[0, 0, 0], velocity=[0, 0, 0],
                                                   effort=[0, 0, 0]))  # before the first sample
     # A resend of sample 70, its joints listed in another order: the same sample, collapsed.
@@ -102,14 +104,20 @@ def test_forged_resent_and_lost_messages_are_set_aside_and_counted(tmp_path, run
     assert got.audit == {
         "/joint_states": {"wrong_names": 1, "before_start": 1, "resent": 1},
         "/joint_states_true": {}, "/disturbance": {}, "/afc_estimate": {}, "/desired_pose": {},
-        "/joint_commands": {"wrong_size": 1, "conflicting": 1, "missing": 1},
+        "/joint_commands": {"wrong_size": 1, "conflicting": 2, "missing": 1},
         "/joint_accelerations": {"non_finite": 1},
         "/joint_setpoint": {"no_point": 1, "held": 1},
         "/platform_pose": {"off_grid": 1},
     }
     write_report([got], tmp_path / "report")
     md = (tmp_path / "report" / "metrics.md").read_text()
-    assert "/joint_commands: wrong_size 1, conflicting 1, missing 1" in md and "wrong_names 1" in md
+    assert "/joint_commands: wrong_size 1, conflicting 2, missing 1" in md and "wrong_names 1" in md
+    # Two commands for sample 40, neither the torque the plant applied: no command is credited to it.
+    rec.drop("/joint_commands", 40)
+    rec.add(39, "/joint_commands", msgs.joint_state(s(40), effort=[6.0, 6.0, 6.0]))
+    rec.add(40, "/joint_commands", msgs.joint_state(s(40), effort=[8.0, 8.0, 8.0]))
+    got = load_run(rec.write(tmp_path / "forged2.mcap", LOCKSTEP))
+    assert np.all(np.isnan(got.tau_cmd[40])) and got.audit["/joint_commands"]["conflicting_unresolved"] == 1
 
 
 def test_a_realtime_recording_pairs_by_time_and_analyse_reports_it(tmp_path, run_recording, msgs, offline_runs):

@@ -212,6 +212,14 @@ class ControllerNode(RunnableNode):
                                          "latency_p50_s", "latency_p99_s", "latency_max_s")}
         return values
 
+    def loop_totals(self) -> dict[str, object]:
+        """The run's loop statistics: in lockstep the answers and compute time only (periods, misses and
+        latency are wall-clock figures that mean nothing there)."""
+        total = self.stats.total()
+        if self.lockstep:
+            return {k: v for k, v in total.items() if k == "ticks" or k.startswith("compute")}
+        return total
+
     def publish_diagnostics(self) -> None:
         if not self.pub_diag.get_subscription_count():
             return  # nobody listens yet (a recorder still discovering us): nothing is published, or lost
@@ -228,7 +236,7 @@ class ControllerNode(RunnableNode):
 
     def on_shutdown(self) -> None:
         summary = {"node": "controller_node", "mode": self.ctrl.mode.value, "stale": self.stale,
-                   "loop": self.stats.total(), **self.loop_values(window=False), "ledger": self.ledger.summary(),
+                   "loop": self.loop_totals(), **self.loop_values(window=False), "ledger": self.ledger.summary(),
                    "published": self.published}
         self.report_exit(summary, self.stats_file)
 

@@ -462,10 +462,11 @@ class SetpointSchedule:
     when that was not sent yet (the first sample) or when sample k came again (a resend: its setpoint, or
     those ahead of it, may have been the lost message). `ahead` stays within the controller's window
     (SampleMatcher's `lead`). Path time: lockstep t = s_k (sim time from 0, as offline); realtime
-    t = s_k - s_0 of the first sample seen.
+    t = s_k - s_0 of the first sample seen. Samples outside the window the plant can produce are refused
+    (`verdict`): one forged sample far ahead would otherwise move the path to its end.
     """
 
-    def __init__(self, period_ns: int, lockstep: bool, ahead: int = 1) -> None:
+    def __init__(self, period_ns: int, lockstep: bool, ahead: int = 1, lead: int = 4) -> None:
         if ahead < 1:
             raise ValueError(f"ahead must be >= 1 period, got {ahead}")
         self.period_ns = period_ns
@@ -474,6 +475,23 @@ class SetpointSchedule:
         self.start_ns: int | None = None
         self.sent_through: int | None = None  # the newest setpoint stamp published
         self.last_sample: int | None = None
+        self.lead_ns = lead * period_ns
+
+    def verdict(self, stamp: int, now_ns: int | None = None) -> Verdict | None:
+        """Why a sample stamp is not one to schedule from (None: it is). Lockstep: on the grid, not before
+        the newest sample, at most one period after it (the plant sends k + 1 only once k is answered);
+        realtime: not before the newest, not later than `now_ns` + `lead` periods. Negative: never."""
+        if stamp < 0:
+            return Verdict.IMPLAUSIBLE
+        last = self.last_sample
+        if last is not None and stamp < last:
+            return Verdict.STALE
+        if self.lockstep:
+            if stamp % self.period_ns or stamp > (last if last is not None else 0) + self.period_ns:
+                return Verdict.IMPLAUSIBLE
+        elif now_ns is not None and stamp > now_ns + self.lead_ns:
+            return Verdict.IMPLAUSIBLE
+        return None
 
     def on_sample(self, stamp: int) -> list[int]:
         """The setpoint stamps to publish now, in order; [] for a sample older than the newest seen."""

@@ -205,6 +205,25 @@ def test_setpoint_schedule_runs_ahead():
         SetpointSchedule(T, lockstep=True, ahead=0)
 
 
+def test_setpoint_schedule_refuses_samples_the_plant_cannot_have_sent():
+    """A forged joint_states far ahead would otherwise run the path to its end (and stop the setpoints)."""
+    s = SetpointSchedule(T, lockstep=True, ahead=3)
+    assert s.verdict(0) is None
+    assert s.verdict(2 * T) is Verdict.IMPLAUSIBLE  # before sample 0: only 0 or T
+    s.on_sample(0)
+    assert s.verdict(T) is None and s.verdict(0) is None  # the next one; a resend
+    for forged in (2 * T, 10**12, T + 1, -T):  # ahead, 1000 s ahead, off the grid, negative
+        assert s.verdict(forged) is Verdict.IMPLAUSIBLE, forged
+    s.on_sample(T)
+    assert s.verdict(0) is Verdict.STALE  # an old duplicate: benign, not scheduled
+    r = SetpointSchedule(T, lockstep=False, ahead=3)
+    now = 5 * 10**18
+    assert r.verdict(now, now) is None and r.verdict(now + 4 * T, now) is None
+    assert r.verdict(now + 1000 * 10**9, now) is Verdict.IMPLAUSIBLE  # 1000 s in the future
+    r.on_sample(now)
+    assert r.verdict(now - T, now) is Verdict.STALE and r.verdict(-1, now) is Verdict.IMPLAUSIBLE
+
+
 def test_tick_stats_summary():
     st = TickStats(0.001)
     t = 0.0

@@ -77,8 +77,12 @@ class TrajectoryNode(RunnableNode):
         if self.guard.foreign:
             self.ledger.refuse(SAMPLES, "foreign publisher")
             return
-        if self.lockstep and stamp % self.period_ns:
-            self.ledger.refuse(SAMPLES, "implausible")
+        verdict = self.schedule.verdict(stamp, None if self.lockstep else self.get_clock().now().nanoseconds)
+        if verdict is not None:
+            self.ledger.note(SAMPLES, verdict)
+            if verdict.foreign:
+                self.get_logger().warning(f"refused joint_states stamped {stamp} ns: {verdict.value}",
+                                          throttle_duration_sec=1.0)
             return
         if self.pub_sp.get_subscription_count() < self.min_subscribers:
             return  # not wired yet: the plant resends its first sample until it is answered
