@@ -126,7 +126,8 @@ def loop_figure(name: str, diag: dict[str, np.ndarray], period: float, out: Path
     for ax, unit in zip(axes, ("period (ms)", "ms", "per window"), strict=True):
         ax.set_ylabel(unit)
         ax.grid(alpha=0.3)
-        ax.legend(fontsize=8)
+        if ax.get_legend_handles_labels()[0]:  # a panel the mode has no figure for stays empty
+            ax.legend(fontsize=8)
     axes[-1].set_xlabel("wall time of the window (s)")
     axes[0].set_title(f"Controller loop: {name}")
     return _save(fig, out / f"loop_{name}.png")
