@@ -143,18 +143,19 @@ def test_second_controller_is_refused_and_the_run_is_marked(nodes, probe) -> Non
 
 
 def test_forged_samples_far_ahead_or_off_the_grid_are_refused_by_every_reader(nodes, probe) -> None:
-    """joint_states stamped 1000 s ahead, off the grid or negative, each from a publisher that comes and goes
-    at once (it may be gone before the readers look at the publisher count): the trajectory and the controller
-    refuse them as implausible, the path does not jump to its end, the run equals offline."""
-    loop = Loop(nodes, probe, 0.5)
+    """joint_states stamped 1000 s ahead, off the grid or negative, each from a publisher that comes and goes:
+    the trajectory and the controller refuse each (as from a foreign publisher while they see it, else as
+    implausible: SetpointSchedule's and SampleMatcher's windows, unit-tested), the path does not jump to its
+    end, the run equals offline."""
+    loop = Loop(nodes, probe, 1.5)  # still running after the three forgers
     loop.wait_samples(20)
     with probe.lock:
         now = max(s for s, _ in loop.js.rows)
     for stamp in (now + 1000 * 10**9, now + T_NS // 2, -5 * T_NS):
         pub = probe.node.create_publisher(JointState, "joint_states", data_qos())
-        probe.wait_for(lambda p=pub: p.get_subscription_count() >= 2, 10.0, "the readers to match the forger")
+        probe.wait_for(lambda p=pub: p.get_subscription_count() >= 3, 10.0, "the 3 readers to match the forger")
         pub.publish(joint_state(stamp, NAMES, np.zeros(3), np.zeros(3), np.zeros(3)))
-        time.sleep(0.05)
+        time.sleep(0.5)  # a reader that matched the forger later than the forger matched it still gets it
         probe.node.destroy_publisher(pub)
     loop.finish()
     traj, ctrl = nodes.stats("trajectory_node"), nodes.stats("controller_node")

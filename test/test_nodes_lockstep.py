@@ -104,7 +104,8 @@ def test_manual_example_beside_cpu_hogs_with_a_paused_controller(nodes, probe) -
     duration = 4.0  # long enough to be running when the controller is stopped
     with CpuHogs(2):
         run = ManualRun(nodes, probe, ("path_triangle", "dist_constant", "ctrl_pid_afc"), duration)
-        probe.wait_for(lambda: len(run.js.rows) > 200, 120.0, "0.2 s of sim time")
+        # Soon after the start: under the hogs the probe's copy of the samples lags the plant by seconds.
+        probe.wait_for(lambda: len(run.js.rows) > 20, 120.0, "20 samples")
         run.controller.send_signal(signal.SIGSTOP)
         assert run.plant.poll() is None, "the run ended before the controller could be paused"
         time.sleep(0.5)

@@ -479,15 +479,18 @@ class SetpointSchedule:
 
     def verdict(self, stamp: int, now_ns: int | None = None) -> Verdict | None:
         """Why a sample stamp is not one to schedule from (None: it is). Lockstep: on the grid, not before
-        the newest sample, at most one period after it (the plant sends k + 1 only once k is answered);
-        realtime: not before the newest, not later than `now_ns` + `lead` periods. Negative: never."""
+        the newest sample, at most one period after the newest setpoint sent (the controller answers sample k
+        only with k's setpoint, and the plant sends k + 1 only once k is answered; samples refused meanwhile,
+        from a foreign publisher's presence, leave gaps); realtime: not before the newest, not later than
+        `now_ns` + `lead` periods. Negative: never."""
         if stamp < 0:
             return Verdict.IMPLAUSIBLE
         last = self.last_sample
         if last is not None and stamp < last:
             return Verdict.STALE
         if self.lockstep:
-            if stamp % self.period_ns or stamp > (last if last is not None else 0) + self.period_ns:
+            newest = self.sent_through if self.sent_through is not None else 0
+            if stamp % self.period_ns or stamp > newest + self.period_ns:
                 return Verdict.IMPLAUSIBLE
         elif now_ns is not None and stamp > now_ns + self.lead_ns:
             return Verdict.IMPLAUSIBLE

@@ -209,10 +209,11 @@ def test_setpoint_schedule_refuses_samples_the_plant_cannot_have_sent():
     """A forged joint_states far ahead would otherwise run the path to its end (and stop the setpoints)."""
     s = SetpointSchedule(T, lockstep=True, ahead=3)
     assert s.verdict(0) is None
-    assert s.verdict(2 * T) is Verdict.IMPLAUSIBLE  # before sample 0: only 0 or T
-    s.on_sample(0)
+    assert s.verdict(2 * T) is Verdict.IMPLAUSIBLE  # before any setpoint: only sample 0 or T
+    s.on_sample(0)  # setpoints 0..3T out: the plant can reach sample 4T at most
     assert s.verdict(T) is None and s.verdict(0) is None  # the next one; a resend
-    for forged in (2 * T, 10**12, T + 1, -T):  # ahead, 1000 s ahead, off the grid, negative
+    assert s.verdict(4 * T) is None  # samples 1..3 refused meanwhile (a foreign publisher was there)
+    for forged in (5 * T, 10**12, T + 1, -T):  # ahead, 1000 s ahead, off the grid, negative
         assert s.verdict(forged) is Verdict.IMPLAUSIBLE, forged
     s.on_sample(T)
     assert s.verdict(0) is Verdict.STALE  # an old duplicate: benign, not scheduled
