@@ -219,6 +219,36 @@ def _kill_when_running(folder: Path, node: str) -> None:
         os.kill(int(pid), signal.SIGKILL)
 
 
+@pytest.mark.parametrize("sig", [signal.SIGINT, signal.SIGTERM], ids=lambda s: s.name)
+@pytest.mark.parametrize("layout", ["composed", "separate"])
+def test_a_signal_to_rrr3_paper_stops_every_node_and_names_the_run(ros_env, tmp_path, sig, layout):
+    """Ctrl-C or SIGTERM to `rrr3 paper` mid-run: the nodes are stopped (none left running to block the
+    domain), the run is `failed` with the reason, the scenarios not started are not run, exit 1, no traceback."""
+    out = tmp_path / "out"
+    proc = subprocess.Popen([sys.executable, "-m", "rrr3_bringup.cli", "paper", "triangle-none-pid",
+                             "rectangle-none-pid", "--duration", "30", "--jobs", "1", "--layout", layout,
+                             "--out", str(out)], env=ros_env, stderr=subprocess.PIPE, text=True)
+    try:
+        log = out / "runs" / "triangle-none-pid" / ("plant_node.log" if layout == "separate" else
+                                                    "loop_container.log")
+        deadline = time.monotonic() + 90
+        while time.monotonic() < deadline and not (log.is_file() and "loop wired" in log.read_text()):
+            time.sleep(0.05)
+        time.sleep(0.5)
+        proc.send_signal(sig)
+        err = proc.communicate(timeout=30)[1]
+    finally:
+        if proc.poll() is None:
+            proc.kill()
+    assert proc.returncode == 1, err
+    assert "Traceback" not in err, err
+    left = subprocess.run(["pgrep", "-f", str(out)], capture_output=True, text=True).stdout.split()
+    assert not left, f"node processes left running: {left}"
+    summary = json.loads((out / "runs" / "triangle-none-pid" / "summary.json").read_text())
+    assert summary["status"] == "failed" and "interrupted" in summary["message"], summary["message"]
+    assert not (out / "runs" / "rectangle-none-pid" / "summary.json").exists()  # never started
+
+
 def test_rrr3_paper_uses_the_domain_it_is_given(ros_env, tmp_path):
     """--domain N: every run on N (and then one at a time); the summary says so."""
     domain = 101 if int(ros_env["ROS_DOMAIN_ID"]) != 101 else 100

@@ -343,6 +343,31 @@ def test_runtime_parameters(nodes, probe) -> None:
     assert nodes.stats("controller_node")["mode"] == "pid"
 
 
+def test_a_gain_changed_mid_run_marks_the_runners_run(ros_env, tmp_path) -> None:
+    """`ros2 param set /controller_node kp ...` against a run of the runner: the run's physics are no longer
+    its parameter files', so it is not 'completed'; the status names the change."""
+    sc = scenario("triangle", "none", "pid")
+    changed: list[bool] = []
+
+    def change_kp(_name: str, domain: int) -> None:
+        def work() -> None:
+            probe = Probe(domain)
+            try:
+                client = probe.node.create_client(SetParameters, "/controller_node/set_parameters")
+                if client.wait_for_service(timeout_sec=30.0):
+                    kp = ParameterValue(type=ParameterType.PARAMETER_DOUBLE_ARRAY, double_array_value=[40.0] * 3)
+                    changed.append(_set(probe, client, "kp", kp).successful)
+            finally:
+                probe.close()
+
+        threading.Thread(target=work, daemon=True).start()
+
+    res = run_scenario(sc, tmp_path, duration=20.0, on_start=change_kp)
+    assert changed == [True], "the gain was not changed while the run went on"
+    assert res.status == "degraded", res.message
+    assert 'controller_node parameters changed while running: {"kp": [40.0, 40.0, 40.0]}' in res.message
+
+
 def test_unreachable_or_near_singular_path_is_refused_at_start_up(nodes, tmp_path: Path) -> None:
     cases = [
         ({"path": "triangle", "vertices": [0.375, 0.2165, 0.625, 0.2165, 0.5, 1.2]}, "UnreachablePathError"),

@@ -5,6 +5,7 @@ from __future__ import annotations
 import argparse
 import multiprocessing
 import os
+import signal
 import sys
 import time
 from collections.abc import Sequence
@@ -95,7 +96,14 @@ def _ros(args: argparse.Namespace) -> int:
     Realtime: one run at a time, read back after the last (a realtime loop keeps a core busy; anything beside
     it costs it fresh commands). Exit status 0 when every run is 'completed' (or 'singular': the scenario's
     physics), else 1."""
-    from rrr3_bringup.experiment import RunResult, run_scenarios
+    from rrr3_bringup.experiment import RunResult, interrupt, run_scenarios
+
+    def stop(signum: int, _frame: object) -> None:  # Ctrl-C or SIGTERM: stop the nodes, report what ran
+        print(f"rrr3: {signal.Signals(signum).name}: stopping the runs", file=sys.stderr, flush=True)
+        interrupt()
+
+    signal.signal(signal.SIGINT, stop)
+    signal.signal(signal.SIGTERM, stop)
 
     scenarios = [parse_scenario_name(n) for n in args.scenario] if args.scenario else paper_matrix(False)
     if args.gravity and not args.scenario:

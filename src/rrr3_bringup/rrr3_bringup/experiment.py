@@ -72,6 +72,14 @@ REALTIME_MIN_FRESH = 0.99
 REALTIME_MAX_MISSED = 0.01
 _domains_in_use: set[int] = set()
 _domains_lock = threading.Lock()
+_interrupted = threading.Event()  # set by interrupt(): every run stops its nodes, no new run starts
+INTERRUPTED = "interrupted: the runner was asked to stop (SIGINT/SIGTERM)"
+
+
+def interrupt() -> None:
+    """Stop the runs in progress (their nodes get SIGINT, as at a normal end) and start no new one; safe to call
+    from a signal handler."""
+    _interrupted.set()
 
 
 class ExperimentError(ValueError):
@@ -228,6 +236,8 @@ def run_scenario(scenario: Scenario, out_root: Path, mode: str = "lockstep", dur
                                                   60.0 + 2.0 * sim_seconds)
     folder = out_root / scenario.name
     folder.mkdir(parents=True, exist_ok=True)
+    if _interrupted.is_set():
+        return RunResult(scenario.name, str(folder), "failed", message=INTERRUPTED, mode=mode, layout=layout)
     for attempt in range(3):
         domain, chosen = pick_domain(domain_id)
         try:
@@ -296,7 +306,12 @@ def _run_once(scenario: Scenario, folder: Path, mode: str, layout: str, n_sample
     finally:
         result.exit_codes = _stop_all(procs)
         result.wall_s = time.monotonic() - t0
-    result.nodes = {n: json.loads(f.read_text()) for n, f in stats.items() if f.is_file()}
+    for n, f in stats.items():
+        if f.is_file():
+            try:
+                result.nodes[n] = json.loads(f.read_text())
+            except (OSError, ValueError) as exc:  # cut short (a full disk): that node left no summary
+                result.reasons.append(f"{n}'s summary {f} is unreadable: {type(exc).__name__}: {exc}")
     for summary in result.nodes.values():
         for topic, n in summary.get("published", {}).items():
             result.published[topic] = result.published.get(topic, 0) + n
@@ -313,7 +328,7 @@ def _run_once(scenario: Scenario, folder: Path, mode: str, layout: str, n_sample
 def _wait(plant: NodeProcess, procs: dict[str, NodeProcess], limit: float) -> int | None:
     """The plant's exit status once it ends the run; None when the limit passed or another node died first."""
     deadline = time.monotonic() + limit
-    while time.monotonic() < deadline:
+    while time.monotonic() < deadline and not _interrupted.is_set():
         rc = plant.poll()
         if rc is not None:
             return rc
@@ -340,6 +355,9 @@ def _judge(result: RunResult, rc: int | None, procs: dict[str, NodeProcess]) -> 
     plant = result.nodes.get("plant_node", {})
     died = {n: c for n, c in result.exit_codes.items() if c not in (0, None) and n not in ("plant_node",
                                                                                               "loop_container")}
+    if _interrupted.is_set() and rc is None:
+        result.status, result.message = "failed", INTERRUPTED
+        return
     if rc == EXIT_SINGULAR:
         result.status, result.message = "singular", plant.get("message", "singularity margin reached")
         return
@@ -379,6 +397,9 @@ def _loop_reasons(result: RunResult) -> list[str]:
         ledger = summary.get("ledger", {})
         if ledger.get("refused"):
             reasons.append(f"{node} refused input: " + ", ".join(f"{k} {v}" for k, v in ledger["refused"].items()))
+        if summary.get("parameter_changes"):
+            reasons.append(f"{node} parameters changed while running: "
+                           + ", ".join(json.dumps(c) for c in summary["parameter_changes"]))
         if ledger.get("foreign_publishers"):
             reasons.append(f"{node} saw foreign publishers: " + "; ".join(
                 f"{t} {', '.join(p)}" for t, p in ledger["foreign_publishers"].items()))

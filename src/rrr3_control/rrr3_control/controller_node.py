@@ -48,6 +48,7 @@ class ControllerNode(RunnableNode):
         super().__init__("controller_node", **kwargs)
         p = declare_params(self, ControllerParams)
         self.params: dict[str, Any] = dict(p)  # the values in force, run-time changes applied
+        self.param_changes: list[dict[str, Any]] = []  # what was changed while running (the run is not the file's)
         self.ctrl = JointController(config_from_params(p))
         on_param_change(self, ControllerParams, self.apply_params)
         self.names = list(p.joint_names)
@@ -95,6 +96,8 @@ class ControllerNode(RunnableNode):
         else:
             self.ctrl = JointController(cfg)  # new gains: fresh integrator and filter states
         self.params = new
+        self.param_changes.append({k: v if isinstance(v, (bool, int, float, str)) else list(v)
+                                   for k, v in changed.items()})
         self.get_logger().info(f"parameters changed: {changed}")
 
     # --- inputs ---------------------------------------------------------------------------
@@ -237,7 +240,7 @@ class ControllerNode(RunnableNode):
     def on_shutdown(self) -> None:
         summary = {"node": "controller_node", "mode": self.ctrl.mode.value, "stale": self.stale,
                    "loop": self.loop_totals(), **self.loop_values(window=False), "ledger": self.ledger.summary(),
-                   "published": self.published}
+                   "published": self.published, "parameter_changes": self.param_changes}
         self.report_exit(summary, self.stats_file)
 
 

@@ -97,7 +97,10 @@ class RunnableNode(Node):
         """Log the node's end-of-run summary as one JSON line, and write it to `stats_file` if one is given."""
         self.get_logger().info(f"exit: {json.dumps(summary)}")
         if stats_file:
-            Path(stats_file).write_text(json.dumps(summary, indent=2))
+            try:
+                Path(stats_file).write_text(json.dumps(summary, indent=2))
+            except OSError as exc:  # a full disk: name the file (the summary is in the log line above)
+                raise OSError(f"cannot write stats_file '{stats_file}': {exc.strerror or exc}") from None
 
     def next_deadline(self) -> float | None:
         """Monotonic time (s) at which ``on_deadline`` is due, or None (no deadline)."""
