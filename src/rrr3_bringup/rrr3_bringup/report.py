@@ -83,7 +83,8 @@ def error_figure(base: str, pair: dict[str, RunData], out: Path) -> Path:
     a2.set_xlabel("t (s)")
     for a in (a1, a2):
         a.grid(alpha=0.3)
-        a.legend(fontsize=8)
+        if a.get_legend_handles_labels()[0]:
+            a.legend(fontsize=8)
     a1.set_title(f"Tracking error: {base}")
     path = out / f"error_{base}.png"
     return _save(fig, path)

@@ -33,6 +33,7 @@ import itertools
 import json
 import math
 import os
+import re
 import sys
 import time
 from collections.abc import Callable, Iterable, Mapping, Sequence
@@ -324,14 +325,24 @@ def _first_runs_load(study: Study) -> None:
             raise StudyError(f"study key '{where}' (first run of {sc}): {exc}") from None
 
 
+class _StudyLoader(yaml.SafeLoader):
+    """YAML with the numbers rcl reads in parameter files: `1e9` is a float, not the string YAML 1.1 makes it."""
+
+
+_StudyLoader.add_implicit_resolver(
+    "tag:yaml.org,2002:float", re.compile(r"^[-+]?[0-9][0-9_]*(?:\.[0-9_]*)?[eE][-+]?[0-9]+$"), list("-+0123456789"))
+
+
 def load_study(path: str | Path) -> Study:
     p = Path(path)
     if not p.is_file():
         raise StudyError(f"study file '{p}' does not exist")
     try:
-        data = yaml.safe_load(p.read_text())
+        data = yaml.load(p.read_text(), Loader=_StudyLoader)  # a SafeLoader: no arbitrary objects
+    except UnicodeDecodeError:
+        raise StudyError(f"study file '{p}' is not text (UTF-8)") from None
     except yaml.YAMLError as exc:
-        raise StudyError(f"study file '{p}' is not valid YAML: {exc}") from None
+        raise StudyError(f"study file '{p}' is not valid YAML: {' '.join(str(exc).split())}") from None
     return parse_study(data, str(p))
 
 

@@ -64,6 +64,22 @@ def test_bad_file_through_the_cli_is_one_line_and_status_2(tmp_path, capsys):
     assert not (tmp_path / "o").exists()  # refused before anything ran
 
 
+def test_study_files_read_numbers_as_parameter_files_do_and_bad_files_get_one_line(tmp_path):
+    """`1e9` is a number in a study file, as in a parameter file (so it gets the range message); a binary or
+    broken file gets one line naming the file."""
+    text = ("scenarios: [rectangle-none-pid_afc]\nduration: 0.3\n"
+            "axes: {controller_node.kp: [[30, 30, 1e9]]}\n")
+    (tmp_path / "big.yaml").write_text(text)
+    with pytest.raises(StudyError, match=r"'controller_node.kp\[2\]' = 1000000000.0 is above its maximum"):
+        load_study(tmp_path / "big.yaml")
+    (tmp_path / "bin.yaml").write_bytes(bytes(range(256)))
+    (tmp_path / "broken.yaml").write_text("axes: [1, 2\nscenarios: {")
+    for name, message in (("bin.yaml", "is not text"), ("broken.yaml", "is not valid YAML")):
+        with pytest.raises(StudyError, match=f"study file '.*{name}' {message}") as info:
+            load_study(tmp_path / name)
+        assert "\n" not in str(info.value)
+
+
 def test_grid_samples_and_repeats_enumerate_the_runs():
     grid = parse_study({**BASE, "axes": {IN: {"linspace": [0.05, 0.2, 4]}, "trajectory_node.speed": [0.05, 0.1]},
                         "repeats": 3})
