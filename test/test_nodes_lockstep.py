@@ -83,16 +83,26 @@ class ManualRun:
             assert proc.wait(10.0) == 0, proc.log_tail()
         return code
 
-    def assert_equals_offline(self, sc: Scenario, n: int) -> None:
+    def assert_equals_offline(self, sc: Scenario, n: int, probe_may_miss: bool = False) -> None:
+        """Every sample the probe heard equals offline's, bit for bit. The probe must hear every one, unless
+        `probe_may_miss`: a Python listener starved by CPU hogs falls behind the publishers' history and loses
+        samples, by design (the loop never waits for a listener); then at least half, the last tenth included."""
         with self.probe.lock:
             js, cmd = self.js.by_stamp(), self.cmd.by_stamp()
         stamps = [k * 1_000_000 for k in range(n)]
-        assert sorted(js) == stamps, "joint_states must carry exactly the stamps k T, each once or resent"
+        heard = sorted(set(js) & set(cmd))
+        if probe_may_miss:
+            assert set(js) <= set(stamps), "joint_states must carry only the stamps k T"
+            assert len(heard) >= n // 2 and heard[-1] >= stamps[9 * n // 10], (len(heard), heard[-1:])
+        else:
+            assert sorted(js) == stamps, "joint_states must carry exactly the stamps k T, each once or resent"
+            heard = stamps
         ref = offline_for(sc, n)
-        q = np.array([js[s][1] for s in stamps])
-        tau = np.array([cmd[s][3] for s in stamps])
-        assert np.array_equal(q, ref.q) and np.array_equal(tau, ref.tau_cmd), (
-            np.max(np.abs(q - ref.q)), np.max(np.abs(tau - ref.tau_cmd)))
+        rows = [s // 1_000_000 for s in heard]
+        q = np.array([js[s][1] for s in heard])
+        tau = np.array([cmd[s][3] for s in heard])
+        assert np.array_equal(q, ref.q[rows]) and np.array_equal(tau, ref.tau_cmd[rows]), (
+            np.max(np.abs(q - ref.q[rows])), np.max(np.abs(tau - ref.tau_cmd[rows])))
         assert np.max(np.abs(q[-1] - q[0])) > 1e-4
 
 
@@ -114,7 +124,7 @@ def test_manual_example_beside_cpu_hogs_with_a_paused_controller(nodes, probe) -
     stats = nodes.stats("plant_node")
     assert stats["state"] == "DONE" and stats["safe_stops"] == 0
     assert stats["resends"] >= 1  # the pause was felt: the plant resent its sample while it waited
-    run.assert_equals_offline(sc, round(duration / 0.001) + 1)
+    run.assert_equals_offline(sc, round(duration / 0.001) + 1, probe_may_miss=True)
 
 
 def test_a_flood_from_a_second_commander_pauses_lockstep_and_is_recovered(nodes, probe) -> None:
