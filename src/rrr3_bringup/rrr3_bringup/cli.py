@@ -3,6 +3,7 @@
 from __future__ import annotations
 
 import argparse
+import json
 import multiprocessing
 import os
 import signal
@@ -10,8 +11,9 @@ import sys
 import time
 from collections.abc import Sequence
 from concurrent.futures import Future, ProcessPoolExecutor, as_completed
-from dataclasses import replace
+from dataclasses import asdict, replace
 from pathlib import Path
+from typing import TYPE_CHECKING
 
 from rrr3_bringup.matrix import paper_matrix, parse_scenario_name
 from rrr3_bringup.metrics import markdown_table, window_ratios
@@ -19,6 +21,9 @@ from rrr3_bringup.offline import Scenario, load_scenario, run_offline
 from rrr3_bringup.report import write_report
 from rrr3_bringup.run_data import RunData
 from rrr3_bringup.study import register as register_study
+
+if TYPE_CHECKING:
+    from rrr3_bringup.experiment import RunResult
 
 
 def _reports(runs: Sequence[RunData], out: Path, title: str) -> str:
@@ -88,6 +93,18 @@ def _read_back(sc: Scenario, mcap: str) -> tuple[RunData, dict[str, float]]:
     return run, compare(run, run_offline(load_scenario(sc), n_samples=max(len(run), 1)))
 
 
+def check_lockstep(res: RunResult, d: dict[str, float], n_read: int) -> None:
+    """A lockstep run is the offline loop: one that differs from it (or whose recording lacks samples) was
+    disturbed in a way no node saw, and is not 'completed'. Marks it `degraded`, in its summary.json too."""
+    if res.status != "completed" or (d["max_abs_diff_q"] == 0 and d["max_abs_diff_tau_cmd"] == 0
+                                     and n_read == res.n_samples):
+        return
+    res.reasons.append(f"differs from the offline run: max |dq| {d['max_abs_diff_q']:.3g} rad, max |dtau| "
+                       f"{d['max_abs_diff_tau_cmd']:.3g} N m over {n_read} of {res.n_samples} samples")
+    res.status, res.message = "degraded", "; ".join(res.reasons)
+    (Path(res.folder) / "summary.json").write_text(json.dumps(asdict(res), indent=2))
+
+
 def _ros(args: argparse.Namespace) -> int:
     """The main job: the matrix (or given scenarios) through the ROS nodes, recorded, then the report.
 
@@ -96,7 +113,7 @@ def _ros(args: argparse.Namespace) -> int:
     Realtime: one run at a time, read back after the last (a realtime loop keeps a core busy; anything beside
     it costs it fresh commands). Exit status 0 when every run is 'completed' (or 'singular': the scenario's
     physics), else 1."""
-    from rrr3_bringup.experiment import RunResult, interrupt, run_scenarios
+    from rrr3_bringup.experiment import interrupt, run_scenarios
 
     def stop(signum: int, _frame: object) -> None:  # Ctrl-C or SIGTERM: stop the nodes, report what ran
         print(f"rrr3: {signal.Signals(signum).name}: stopping the runs", file=sys.stderr, flush=True)
@@ -148,6 +165,8 @@ def _ros(args: argparse.Namespace) -> int:
                 lines.append(f"| {sc.name} | failed | | | | {delivery} | {res.wall_s:.1f} | {res.domain_id} |")
                 continue
             run, d = read_back[sc.name].result()
+            if args.mode == "lockstep":
+                check_lockstep(res, d, len(run))
             runs.append(replace(run, status=res.status, message=res.message))
             lines.append(f"| {sc.name} | {res.status} | {len(run)} | {d['max_abs_diff_q']:.3g} | "
                          f"{d['max_abs_diff_tau_cmd']:.3g} | {delivery} | {res.wall_s:.1f} | {res.domain_id} |")

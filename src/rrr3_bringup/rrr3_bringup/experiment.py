@@ -60,11 +60,12 @@ START_DELAY = {"composed": 0.1, "separate": 1.0}
 # Realtime has no resend: every peer must be wired (the trajectory and the controller see their readers,
 # the recorder's among them) before sample 0, which the longer wait gives them.
 REALTIME_START_DELAY = {"composed": 0.3, "separate": 1.0}
-# Realtime: the plant's tick loop (composed: the whole loop's thread) runs SCHED_FIFO at this priority when
-# the OS allows it, so other processes cannot delay a tick. Composed, the recorder drains in the slack of
-# each period (node_main's on_idle), its timer only a fallback (a period prime to the plant's, so that it
-# cannot lock onto the part of the period that is never spare), and closes small chunks (a flush of 20 ms
-# of messages fits in the slack; one of 0.5 s would take milliseconds).
+# Realtime, separate processes: the plant's tick loop runs SCHED_FIFO at this priority when the OS allows
+# it, so other processes cannot delay a tick. Composed, the loop's thread polls instead (realtime_poll; the
+# two together are refused: the kernel throttles a FIFO thread that never sleeps). Composed, the recorder
+# drains in the slack of each period (node_main's on_idle), its timer only a fallback (a period prime to the
+# plant's, so that it cannot lock onto the part of the period that is never spare), and closes small chunks
+# (a flush of 20 ms of messages fits in the slack; one of 0.5 s would take milliseconds).
 REALTIME_PRIORITY = 20
 FASTDDS_SETTINGS = ("FASTDDS_BUILTIN_TRANSPORTS", "FASTRTPS_DEFAULT_PROFILES_FILE", "FASTDDS_DEFAULT_PROFILES_FILE")
 REALTIME_RECORDER = {"drain_period_s": 0.0047, "flush_period_s": 0.02}

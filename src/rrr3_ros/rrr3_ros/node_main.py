@@ -32,9 +32,9 @@ The contract:
   least timer slack (the kernel's default 50 us would make every wake-up that much later).
 
 Executor: ``events`` (rclpy.experimental.EventsExecutor, the default: 6x the round trips of the
-single-threaded executor in one process) or ``single``; a node that needs the message info of a
-subscription (the recorder's publish time) pins ``single``, because this EventsExecutor raises
-``SystemError: null argument to internal routine`` for such callbacks.
+single-threaded executor in one process) or ``single``. This EventsExecutor cannot hand a callback the
+message info (``SystemError: null argument to internal routine``): a node that needs it (the recorder's
+publish times and sequence numbers) takes its messages itself, from subscriptions no executor spins.
 """
 
 from __future__ import annotations
