@@ -22,7 +22,7 @@ from rosbags.highlevel import AnyReader
 from rrr3_bag.mcap_bag import MissingTopicError, RecordingError, open_recording
 from rrr3_bringup.analysis import load_run, loop_diagnostics
 from rrr3_bringup.cli import main as cli_main
-from rrr3_bringup.experiment import RECORD_TOPICS, run_scenario
+from rrr3_bringup.experiment import RECORD_TOPICS, interrupt, run_scenario, run_scenarios
 from rrr3_bringup.matrix import scenario
 from rrr3_bringup.offline import load_scenario
 from rrr3_ros.launch import isolated_env
@@ -268,3 +268,16 @@ def test_realtime_through_the_cli_reports_and_analyses(ros_env, tmp_path):
     assert code == (0 if status == "completed" else 1)
     run = load_run(tmp_path / "runs" / "triangle-harmonic-pid_afc" / "run.mcap")
     assert len(run) == 1001
+
+
+def test_an_interrupt_ends_with_the_runs_it_stopped(ros_env, tmp_path):
+    """interrupt() (what SIGINT to `rrr3 paper` calls): the queued runs are not started; once that
+    run_scenarios call has returned, a later run in the same Python process runs normally."""
+    scenarios = [scenario("triangle", "none", "pid"), scenario("rectangle", "none", "pid")]
+    interrupt()
+    stopped = run_scenarios(scenarios, tmp_path / "a", duration=0.05)
+    assert [r.status for r in stopped] == ["failed", "failed"]
+    assert all("interrupted" in r.message for r in stopped)
+    assert not list((tmp_path / "a").glob("*/summary.json"))  # never started
+    again = run_scenario(scenarios[0], tmp_path / "b", duration=0.05)
+    assert again.status == "completed", again.message

@@ -135,12 +135,12 @@ def test_realtime_nodes_exit_within_a_second_of_sigint(nodes) -> None:
     assert time.monotonic() - t0 < 1.0
 
 
-def _manual_realtime(nodes, probe, duration: float = 0.0):
+def _manual_realtime(nodes, probe, duration: float = 0.0, peers: dict | None = None):
     files = paper_files("path_triangle", "dist_none", "ctrl_pid")
     rt = {"timing_mode": "realtime"}
     cmd = probe.record(JointState, "joint_commands")
-    procs = {"controller": nodes.start("controller_node", files, rt),
-             "trajectory": nodes.start("trajectory_node", files, rt),
+    procs = {"controller": nodes.start("controller_node", files, {**rt, **(peers or {})}),
+             "trajectory": nodes.start("trajectory_node", files, {**rt, **(peers or {})}),
              "plant": nodes.start("plant_node", files, {**rt, "duration": duration, "min_subscribers": 2})}
     probe.wait_for(lambda: len(cmd.rows) > 200, 60.0, "0.2 s of commands")
     return procs, cmd
@@ -158,6 +158,27 @@ def test_a_killed_trajectory_does_not_stop_the_controller(nodes, probe) -> None:
         after = len(cmd.rows)
     # Not a rate (that is the machine's): the controller still answers, a tenth of the samples at least.
     assert after - before > 100, f"{after - before} commands in the second after the trajectory died"
+    procs["controller"].send_signal(signal.SIGINT)
+    assert procs["controller"].wait(10.0) == 0
+    # ... each with the last setpoint it had, and it says so.
+    assert nodes.stats("controller_node")["held_setpoints"] >= after - before
+
+
+def test_realtime_peers_on_sim_time_still_answer(nodes, probe) -> None:
+    """use_sim_time:=true on the controller and the trajectory (no /clock in realtime): they are driven by the
+    plant's stamps, which they compare with the wall clock, so the loop runs as without it."""
+    procs, cmd = _manual_realtime(nodes, probe, peers={"use_sim_time": True})
+    with probe.lock:
+        before = len(cmd.rows)
+    time.sleep(1.0)
+    with probe.lock:
+        after = len(cmd.rows)
+    assert after - before > 100, f"{after - before} commands in a second"
+    for name in ("controller", "trajectory"):
+        procs[name].send_signal(signal.SIGINT)
+        assert procs[name].wait(10.0) == 0
+    stats = nodes.stats("controller_node")
+    assert stats["refused_input"] == 0 and stats["answers"] >= after, stats
 
 
 def test_forged_far_future_stamps_are_refused_and_the_loop_goes_on(nodes, probe) -> None:

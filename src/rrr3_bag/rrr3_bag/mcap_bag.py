@@ -16,7 +16,10 @@ Flush bound: a chunk is closed and handed to the OS when it holds ``chunk_size``
 message data or when its first message is ``flush_period_s`` old (checked on every ``write`` and
 on every ``flush_if_due`` call). A writer killed with SIGKILL therefore loses only the open chunk:
 fewer than ``chunk_size`` bytes plus one message, received within the last ``flush_period_s``
-(plus the interval between ``flush_if_due`` calls when messages stop arriving). The file then
+(plus the interval between ``flush_if_due`` calls when messages stop arriving). A writer whose owner
+has a time budget (a recorder in a realtime loop's process) writes within ``deferred_flushes()`` and
+closes the chunk with ``flush_if_due(until)`` only when the close fits before ``until``; the bound then
+grows to at most ``LATE_FACTOR`` times both figures. The file then
 has no footer; :mod:`rrr3_bag.recover` rebuilds a complete file from the rest. A failed write
 (disk full) raises :class:`RecordingIOError` and leaves the file in that same recoverable state.
 
@@ -29,6 +32,7 @@ from __future__ import annotations
 
 import io
 import json
+import math
 import os
 import re
 import struct
@@ -65,6 +69,7 @@ FOOTER_AND_MAGIC_SIZE = 1 + 8 + 20 + len(MAGIC)
 FOOTER_FIELDS = struct.Struct("<QQI")  # summary start, summary offset start, summary CRC
 INFINITE_NS = 2**63 - 1  # RMW_DURATION_INFINITE and rosbag2's "no message yet" start time
 CHUNK_SIZE = 1024 * 1024
+LATE_FACTOR = 4  # a chunk whose close was deferred this many times its bound is closed whatever the budget
 FLUSH_PERIOD_S = 0.5
 HISTORY = ("system_default", "keep_last", "keep_all", "unknown")
 RELIABILITY = ("system_default", "reliable", "best_effort", "unknown", "best_available")
@@ -290,6 +295,7 @@ class _Span:
 @dataclass
 class _OpenChunk:
     bytes: int = 0
+    messages: int = 0
     since: float | None = None  # clock time of its first message
 
 
@@ -333,6 +339,8 @@ class Rosbag2McapWriter(ClosesOnExit):
         self._schemas: dict[str, int] = {}
         self._span = _Span()
         self._chunk = _OpenChunk()
+        self._deferring = False
+        self._close_s_per_message = 1e-6  # what closing a chunk took per message, last time (about 1 us here)
         self._closed = False
         if not self.path.parent.is_dir():
             raise BagWriteError(f"cannot create recording {self.path}: folder {self.path.parent} does not exist")
@@ -432,18 +440,38 @@ class Rosbag2McapWriter(ClosesOnExit):
         )
         entry.count += 1
         self._span.add(log_time_ns)
-        if self._chunk.since is None:
-            self._chunk.since = self._clock()
-        self._chunk.bytes += len(data)
-        if self._chunk.bytes >= self.chunk_size:
-            self.flush()
-        else:
+        chunk = self._chunk
+        if chunk.since is None:
+            chunk.since = self._clock()
+        chunk.bytes += len(data)
+        chunk.messages += 1
+        if not self._deferring:
             self.flush_if_due()
 
-    def flush_if_due(self) -> bool:
-        """Close the open chunk if its first message is ``flush_period_s`` old; True if done."""
-        since = self._chunk.since
-        if self._closed or since is None or self._clock() - since < self.flush_period_s:
+    @contextmanager
+    def deferred_flushes(self) -> Iterator[None]:
+        """Within the block ``write`` does not close the chunk: the caller does, with ``flush_if_due(until)``."""
+        self._deferring = True
+        try:
+            yield
+        finally:
+            self._deferring = False
+
+    def flush_cost_s(self) -> float:
+        """About how long closing the open chunk takes (from the last close, per message)."""
+        return self._chunk.messages * self._close_s_per_message
+
+    def flush_if_due(self, until: float = math.inf) -> bool:
+        """Close the open chunk if it holds ``chunk_size`` bytes or its first message is ``flush_period_s``
+        old, and the close fits before monotonic time ``until`` (else, at ``LATE_FACTOR`` times either
+        bound, anyway); True if done."""
+        chunk = self._chunk
+        if self._closed or chunk.since is None:
+            return False
+        full, age = chunk.bytes / self.chunk_size, (self._clock() - chunk.since) / self.flush_period_s
+        if max(full, age) < 1.0:
+            return False
+        if max(full, age) < LATE_FACTOR and time.monotonic() + self.flush_cost_s() > until:
             return False
         self.flush()
         return True
@@ -451,8 +479,11 @@ class Rosbag2McapWriter(ClosesOnExit):
     def flush(self) -> None:
         """Close the open chunk and hand everything written so far to the OS."""
         self._check_open()
+        start, messages = time.perf_counter(), self._chunk.messages
         with self._io():
             self._writer.flush()
+        if messages:
+            self._close_s_per_message = (time.perf_counter() - start) / messages
         self._chunk = _OpenChunk()
 
     @property

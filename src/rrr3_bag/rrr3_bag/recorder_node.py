@@ -38,6 +38,7 @@ stops recording and exits 1, leaving the chunks already written recoverable the 
 
 from __future__ import annotations
 
+import contextlib
 import importlib
 import math
 import sys
@@ -278,12 +279,15 @@ class RecorderNode(RunnableNode):
             until = now + spare if spare > 0.0 else math.inf
         self._drained_at = now
         total = 0
+        writer = self._session.writer
         try:
-            for topic, sub in list(self._subs.items()):
-                while (n := self._take(topic, sub, self._depth, until)) == self._depth and until_empty:
+            # Within a budget the chunk is closed only where the close fits (it takes about 1 us a message).
+            with writer.deferred_flushes() if until != math.inf else contextlib.nullcontext():
+                for topic, sub in list(self._subs.items()):
+                    while (n := self._take(topic, sub, self._depth, until)) == self._depth and until_empty:
+                        total += n
                     total += n
-                total += n
-            self._session.writer.flush_if_due()
+            writer.flush_if_due(until)
         except RecordingIOError as exc:
             self.get_logger().error(str(exc))
             self._drain_timer.cancel()

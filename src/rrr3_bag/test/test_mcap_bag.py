@@ -3,6 +3,7 @@
 from __future__ import annotations
 
 import shutil
+import time
 from pathlib import Path
 
 import numpy as np
@@ -15,6 +16,7 @@ from rosbags.interfaces import QosHistory
 from rosbags.typesys import Stores, get_typestore
 from rrr3_bag.mcap_bag import (
     INFINITE_NS,
+    LATE_FACTOR,
     BagWriteError,
     MissingTopicError,
     OfferedQos,
@@ -212,6 +214,29 @@ def test_flush_bound_by_age_and_by_size(tmp_path):
     w.write("/cmd", array_cdr(13), 2001, 2001)
     assert _snapshot(path, tmp_path, "open") == {"/cmd": 13}
     assert w.close() == {"/cmd": 14}
+
+
+def test_deferred_flushes_close_the_chunk_only_within_the_budget(tmp_path):
+    """A writer with a time budget (a recorder in a realtime loop's process): inside deferred_flushes a full
+    chunk stays open; flush_if_due(until) closes it when the close fits before `until`, and at LATE_FACTOR
+    times the bound whatever the budget."""
+    path = tmp_path / "live.mcap"
+    w = Rosbag2McapWriter(path, chunk_size=10 * len(array_cdr(0)), flush_period_s=1e6)
+    w.add_topic("/cmd", ARRAY, [GRAPH_QOS])
+    with w.deferred_flushes():
+        for k in range(12):  # more than a chunk
+            w.write("/cmd", array_cdr(k), 1000 + k, 1000 + k)
+    assert _snapshot(path, tmp_path, "deferred") == {}
+    assert w.flush_cost_s() > 0.0
+    assert not w.flush_if_due(time.monotonic())  # no time left: stays open
+    assert w.flush_if_due(time.monotonic() + 1.0)  # a second is plenty
+    assert _snapshot(path, tmp_path, "budget") == {"/cmd": 12}
+    with w.deferred_flushes():
+        for k in range(12, 12 + 10 * LATE_FACTOR):
+            w.write("/cmd", array_cdr(k), 1000 + k, 1000 + k)
+    assert w.flush_if_due(time.monotonic())  # LATE_FACTOR chunks' worth: closed without a budget
+    assert _snapshot(path, tmp_path, "late") == {"/cmd": 12 + 10 * LATE_FACTOR}
+    w.close()
 
 
 @pytest.mark.parametrize(

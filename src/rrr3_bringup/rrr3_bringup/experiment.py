@@ -10,7 +10,7 @@ Each run leaves a folder: `run.mcap`, `params.yaml` (the exact parameters of eve
 (status, reasons, counts) and the logs. Status:
 - `completed`: the plant covered the whole path, no safe stop, no input refused or foreign publisher seen
   by any node, the trajectory finished, every sample recorded with all its topics and the recording holds
-  exactly what the nodes published (realtime: the loop also held its rate);
+  exactly what the nodes published (realtime: the loop also held its rate and the trajectory kept up);
 - `degraded`: the run ended, but something of that list did not hold (`reasons` names each, with counts);
 - `singular`: the motion reached the singularity margin (the scenario's physics, e.g. PID under gravity);
 - `failed`: the loop could not finish (a node failed to start or died, a peer fell silent, a busy domain,
@@ -77,10 +77,22 @@ _interrupted = threading.Event()  # set by interrupt(): every run stops its node
 INTERRUPTED = "interrupted: the runner was asked to stop (SIGINT/SIGTERM)"
 
 
+_batches = [0]  # run_scenarios calls under way (guarded by _domains_lock)
+
+
 def interrupt() -> None:
-    """Stop the runs in progress (their nodes get SIGINT, as at a normal end) and start no new one; safe to call
-    from a signal handler."""
+    """Stop the runs in progress (their nodes get SIGINT, as at a normal end) and start no new one until they
+    have returned (the run_scenarios call, or the run_scenario called on its own); safe to call from a signal
+    handler."""
     _interrupted.set()
+
+
+def _end_of_interrupt(batch: bool) -> None:
+    """The interrupted work returned: later runs may start again."""
+    with _domains_lock:
+        _batches[0] -= batch
+        if _batches[0] == 0:
+            _interrupted.clear()
 
 
 class ExperimentError(ValueError):
@@ -237,21 +249,32 @@ def run_scenario(scenario: Scenario, out_root: Path, mode: str = "lockstep", dur
                                                   60.0 + 2.0 * sim_seconds)
     folder = out_root / scenario.name
     folder.mkdir(parents=True, exist_ok=True)
-    if _interrupted.is_set():
-        return RunResult(scenario.name, str(folder), "failed", message=INTERRUPTED, mode=mode, layout=layout)
+    try:
+        if _interrupted.is_set():  # not started: no summary
+            return RunResult(scenario.name, str(folder), "failed", message=INTERRUPTED, mode=mode, layout=layout)
+        result = _run_on_a_domain(scenario, folder, mode, layout, n_samples, domain_id, limit,
+                                  n_samples == setup.n_samples, on_start)
+    finally:
+        _end_of_interrupt(batch=False)
+    (folder / "summary.json").write_text(json.dumps(asdict(result), indent=2))
+    return result
+
+
+def _run_on_a_domain(scenario: Scenario, folder: Path, mode: str, layout: str, n_samples: int,
+                     domain_id: int | None, limit: float, whole_path: bool,
+                     on_start: Callable[[str, int], None] | None) -> RunResult:
+    """One run, on a fresh domain again while the chosen one turns out busy (up to three times)."""
     for attempt in range(3):
         domain, chosen = pick_domain(domain_id)
         try:
             if on_start is not None:
                 on_start(scenario.name, domain)
-            result = _run_once(scenario, folder, mode, layout, n_samples, domain, limit,
-                               whole_path=n_samples == setup.n_samples)
+            result = _run_once(scenario, folder, mode, layout, n_samples, domain, limit, whole_path)
         finally:
             if chosen:
                 _release(domain)
         if not (chosen and result.status == "failed" and "another publisher" in result.message and attempt < 2):
             break
-    (folder / "summary.json").write_text(json.dumps(asdict(result), indent=2))
     return result
 
 
@@ -269,8 +292,13 @@ def run_scenarios(scenarios: Sequence[Scenario], out_root: Path, jobs: int = 1,
             on_done(res)
         return res
 
-    with ThreadPoolExecutor(max_workers=max(1, jobs)) as pool:
-        return list(pool.map(one, scenarios))
+    with _domains_lock:
+        _batches[0] += 1
+    try:
+        with ThreadPoolExecutor(max_workers=max(1, jobs)) as pool:
+            return list(pool.map(one, scenarios))
+    finally:
+        _end_of_interrupt(batch=True)
 
 
 def _run_once(scenario: Scenario, folder: Path, mode: str, layout: str, n_samples: int, domain: int,
@@ -422,4 +450,7 @@ def _loop_reasons(result: RunResult) -> list[str]:
             reasons.append(f"realtime: fresh commands on {100 * fresh / ticks:.1f}% of ticks")
         if ticks and missed > REALTIME_MAX_MISSED * ticks:
             reasons.append(f"realtime: {missed} missed deadlines in {ticks} ticks")
+        held = result.nodes.get("controller_node", {}).get("held_setpoints", 0)
+        if ticks and held > (1.0 - REALTIME_MIN_FRESH) * ticks:
+            reasons.append(f"realtime: {held} commands computed with a held setpoint (the trajectory fell behind)")
     return reasons

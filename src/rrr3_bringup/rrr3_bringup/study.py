@@ -259,9 +259,12 @@ def parse_study(data: Any, source: str = "") -> Study:
         _spec_of_checked(f"set.{key}", key)
         fixed[key] = _broadcast(key, value)
         _check_value(schemas, key, fixed[key], f"set.{key}")
-    axes_raw = data.get("axes", {}) or {}
+    axes_raw = data.get("axes", {})
     if not isinstance(axes_raw, Mapping):
         raise _fail("axes", f"must map node.parameter to its values, got {axes_raw!r}")
+    if "axes" in data and not axes_raw:  # a grid written but left empty would run the baseline alone
+        raise _fail("axes", "is empty: give it a parameter and its values, or leave the key out to run the "
+                    "scenarios as they are")
     for key in axes_raw:
         _spec_of_checked(f"axes.{key}", key)
         if key == SEED_PARAM:

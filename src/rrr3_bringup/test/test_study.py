@@ -50,6 +50,8 @@ def _write(tmp_path: Path, data: dict, name: str = "s.yaml") -> Path:
     ({"sample": {"n": 4}}, "study key 'axes.controller_node.inertia_estimate': with 'sample' must be"),
     ({"plots": [{"kind": "curve", "x": IN, "y": "pos_rmss_mm"}]}, "study key 'plots\\[0\\].y'"),
     ({"axes": {"plant_node.sensors.seed": [1, 2]}}, "is set by 'repeats'"),
+    ({"axes": {}}, "study key 'axes': is empty"),
+    ({"axes": None}, "study key 'axes': must map"),
 ])
 def test_bad_study_is_refused_in_one_line_naming_the_key(change, message):
     with pytest.raises(StudyError, match=message) as info:

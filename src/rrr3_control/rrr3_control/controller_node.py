@@ -11,7 +11,8 @@ samples in order with the setpoint of their own stamp and answers a resent sampl
 command; realtime answers the newest complete sample with the setpoint in force. Input that the loop
 cannot have produced (a second publisher on an input topic, a stamp outside the plausible window, two
 different messages for one stamp) is refused and counted. In realtime, sensor data older than
-`stale_timeout` are reported (the node answers samples, so it has nothing to send without them).
+`stale_timeout` are reported (the node answers samples, so it has nothing to send without them), and so
+is every answer computed with an earlier sample's setpoint (`held_setpoints`: the trajectory fell behind).
 """
 
 from __future__ import annotations
@@ -27,7 +28,7 @@ from rclpy.clock import Clock, ClockType
 from rrr3_ros.graph import refresh_guard
 from rrr3_ros.loop_protocol import InputLedger, PublisherGuard, SampleMatcher, Verdict
 from rrr3_ros.messages import JointOrder, JointStateOut, stamp_ns
-from rrr3_ros.node_main import RunnableNode, run_node
+from rrr3_ros.node_main import RunnableNode, run_node, when_spare
 from rrr3_ros.params import declare_params, on_param_change
 from rrr3_ros.qos import data_qos
 from rrr3_ros.timebase import seconds_to_ns
@@ -41,6 +42,7 @@ from rrr3_control.loop_stats import LoopStats
 Values = tuple[tuple[float, ...], ...]  # one message's joint-ordered arrays
 INPUTS = ("/joint_states", "/joint_accelerations", "/joint_setpoint")
 KEEP_ANSWERS = 8  # answers kept for resends of recent samples
+DIAGNOSTICS_COST_S = 0.0006  # about what publish_diagnostics takes here
 
 
 class ControllerNode(RunnableNode):
@@ -61,7 +63,8 @@ class ControllerNode(RunnableNode):
         self.ledger = InputLedger()
         self.matcher: SampleMatcher[Values] = SampleMatcher(seconds_to_ns(self.period), self.lockstep, _same)
         self.input_guards = {t: PublisherGuard(t, self.ledger) for t in INPUTS}
-        # realtime: only the newest sample matters (a backlog would add latency); lockstep: every one.
+        # realtime: only the newest matters (a backlog would add latency; a setpoint lost this way is one sent
+        # ahead, the one in force is used and counted); lockstep: every one.
         q = data_qos()
         qs = q if self.lockstep else data_qos(1)
         # Publisher counts come from the middleware per message, not from match events: with match-event
@@ -81,6 +84,9 @@ class ControllerNode(RunnableNode):
         self.last_sensor_wall: float | None = None
         self.stale = False
         self.stats = LoopStats(self.period)
+        # Realtime stamps are the plant's wall clock: compared with this one whatever use_sim_time says (the
+        # node is driven by stamps; sim time would refuse every sample as from the future).
+        self.wall = Clock(clock_type=ClockType.SYSTEM_TIME)
         self.create_timer(0.1, self.watchdog, clock=Clock(clock_type=ClockType.STEADY_TIME))
         self.get_logger().info(f"controller {self.ctrl.mode.value}, {p.timing_mode}, "
                                f"period {self.period} s")
@@ -115,7 +121,7 @@ class ControllerNode(RunnableNode):
             self._refuse(topic, "foreign publisher", guard.describe())
             return
         stamp = stamp_ns(msg)
-        verdict = add(stamp, values, None if self.lockstep else self.get_clock().now().nanoseconds)
+        verdict = add(stamp, values, None if self.lockstep else self.wall.now().nanoseconds)
         self.ledger.note(topic, verdict)
         if verdict.foreign:
             self.get_logger().warning(f"refused {topic} stamped {stamp} ns: {verdict.value}", throttle_duration_sec=1.0)
@@ -175,7 +181,7 @@ class ControllerNode(RunnableNode):
             del self.answers[min(self.answers)]
         self.publish_answer(stamp)
         self.stats.tick(time.monotonic())
-        latency = 0.0 if self.lockstep else (self.get_clock().now().nanoseconds - stamp) * 1e-9
+        latency = 0.0 if self.lockstep else (self.wall.now().nanoseconds - stamp) * 1e-9
         self.stats.record(time.perf_counter() - t0, latency)
 
     def answer_again(self, stamp: int) -> None:
@@ -200,7 +206,7 @@ class ControllerNode(RunnableNode):
             self.stale = True
             self.get_logger().error(f"sensor data stale: nothing on joint_states for "
                                     f"{now - self.last_sensor_wall:.3f} s (stale_timeout {self.stale_timeout} s)")
-        self.publish_diagnostics()
+        when_spare(self.publish_diagnostics, DIAGNOSTICS_COST_S)  # composed with a realtime plant: in its slack
 
     def loop_values(self, window: bool) -> dict[str, object]:
         """What means something in this timing mode: lockstep answers and compute time; realtime also the
@@ -211,6 +217,7 @@ class ControllerNode(RunnableNode):
                                      "compute_max_s": w["compute_max_s"], "resent_answers": self.resent,
                                      "refused_input": sum(self.ledger.refused.values())}
         if not self.lockstep:
+            values["held_setpoints"] = self.matcher.held_setpoints
             values |= {k: w[k] for k in ("period_p50_s", "period_p99_s", "period_max_s", "missed_deadlines",
                                          "latency_p50_s", "latency_p99_s", "latency_max_s")}
         return values

@@ -361,8 +361,8 @@ class SampleMatcher(Generic[T]):
 
     Lockstep: samples are answered strictly in order, k after k-1, each with the setpoint of its own stamp;
     a resend of the sample last answered asks for the same answer again. Realtime: the newest complete
-    sample is answered with the setpoint in force (its own stamp, else the newest before it); older
-    unanswered ones are skipped. Stamps outside the window the loop can produce are refused:
+    sample is answered with the setpoint in force (its own stamp, else the newest before it, counted in
+    `held_setpoints`); older unanswered ones are skipped. Stamps outside the window the loop can produce are refused:
     samples not after the last answer (lockstep: not the next one), setpoints more than `lead` periods
     ahead of the newest sample, and (realtime) anything later than `now + lead` periods.
     """
@@ -377,6 +377,7 @@ class SampleMatcher(Generic[T]):
         self.setpoints: StampedBuffer[T] = StampedBuffer(keep, same)
         self.last_answered: int | None = None
         self.newest_sample: int | None = None
+        self.held_setpoints = 0  # realtime answers computed with an earlier sample's setpoint (trajectory behind)
         self._answered_inputs: tuple[T | None, T | None] = (None, None)
 
     def _sample_verdict(self, stamp: int, now_ns: int | None) -> Verdict | None:
@@ -442,7 +443,10 @@ class SampleMatcher(Generic[T]):
         """(state, acceleration, setpoint) of sample `stamp` (from `ready`), which is now answered."""
         state = self.states.items.pop(stamp)
         acc = self.accelerations.items.pop(stamp)
-        setpoint = self.setpoints.get(stamp) if self.lockstep else self.setpoints.in_force(stamp)
+        setpoint = self.setpoints.get(stamp)
+        if setpoint is None and not self.lockstep:
+            setpoint = self.setpoints.in_force(stamp)
+            self.held_setpoints += 1
         assert setpoint is not None  # ready() checked it
         self.last_answered = stamp
         self._answered_inputs = (state, acc)

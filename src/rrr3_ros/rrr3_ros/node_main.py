@@ -30,6 +30,9 @@ The contract:
   While a node keeps deadlines, the loop calls ``on_idle(until)`` of every node once per deadline, as soon
   as some time can be spared (in a realtime loop: right after the period's answer), and sleeps with the
   least timer slack (the kernel's default 50 us would make every wake-up that much later).
+* Periodic work that may wait a little (diagnostics, graph checks) goes through :func:`when_spare`: at
+  once in a process without deadlines, else in the first slack long enough for it (at most
+  ``DEFER_MAX_S`` later), so that a timer firing just before a tick does not make it late.
 
 Executor: ``events`` (rclpy.experimental.EventsExecutor, the default: 6x the round trips of the
 single-threaded executor in one process) or ``single``. This EventsExecutor cannot hand a callback the
@@ -63,6 +66,8 @@ from rrr3_ros.rcl_params import parse_ros_args
 SPIN_PERIOD_S = 0.05
 # on_idle is called only when at least this much time can be spared (less is not worth a call).
 IDLE_MIN_S = 0.0001
+# Longest wait of work given to when_spare for a slack long enough for it.
+DEFER_MAX_S = 0.25
 EXECUTORS = ("events", "single")
 EXIT_OK = 0
 EXIT_CALLBACK_ERROR = 1
@@ -131,6 +136,27 @@ def spare_time() -> float:
         return math.inf
     now = time.monotonic()
     return min(node.spare_time(now) for node in _sparing)
+
+
+_deferred: list[tuple[float, float, Callable[[], object]]] = []  # (cost s, queued at, work) for when_spare
+
+
+def when_spare(work: Callable[[], object], cost_s: float) -> None:
+    """Run `work` (about `cost_s` long) now if this process can spare that, else in the spin loop's first
+    slack of `cost_s`, and at the latest DEFER_MAX_S from now; queued once however often it is asked for."""
+    if spare_time() >= cost_s:
+        work()
+    elif all(w != work for _, _, w in _deferred):
+        _deferred.append((cost_s, time.monotonic(), work))
+
+
+def _run_deferred(until: float) -> None:
+    """The queued work that fits before monotonic time `until` or has waited DEFER_MAX_S (until: inf = all)."""
+    for item in list(_deferred):
+        now = time.monotonic()
+        if until - now >= item[0] or now - item[1] >= DEFER_MAX_S:
+            _deferred.remove(item)
+            item[2]()
 
 
 class _StopRequest:
@@ -214,13 +240,16 @@ def _spin_until_stopped(executor: Executor, nodes: Sequence[Node], stop: _StopRe
             nearest = min(nearest, deadline)
             remaining = deadline - time.monotonic()
             timeout = min(timeout, max(0.0, remaining - node.poll_window()))
-        if idle and nearest != idled_for and nearest != math.inf:
+        if nearest == math.inf and _deferred:
+            _run_deferred(math.inf)
+        if nearest != idled_for and nearest != math.inf:
             spare = spare_time()
             if spare >= IDLE_MIN_S:
                 idled_for = nearest
                 until = time.monotonic() + spare
                 for node in idle:
                     node.on_idle(until)
+                _run_deferred(until)
                 continue  # the deadline may be nearer now than the timeout computed before
         executor.spin_once(timeout_sec=timeout)
 
@@ -277,6 +306,7 @@ def run_nodes(make_nodes: Sequence[Callable[[], Node]], args: list[str] | None =
         traceback.print_exc()
         code = EXIT_CALLBACK_ERROR
     _sparing.clear()  # the deadlines are over: the shutdown hooks take what they need
+    _deferred.clear()
     # Stopping now: a second signal must not kill the clean-up half way (rclpy's shutdown restores the
     # default handlers, under which a SIGINT 0.1 s later ended the process with status -2).
     signal.signal(signal.SIGINT, signal.SIG_IGN)

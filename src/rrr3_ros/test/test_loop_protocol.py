@@ -174,7 +174,12 @@ def test_realtime_matcher_answers_the_newest_sample_with_the_setpoint_in_force()
     assert m.ready() == now + 2 * T  # sample 1 is skipped: it is older than the newest complete one
     state, _acc, sp = m.take(now + 2 * T)
     assert state == (2.0,) and sp == (0.0,)  # no setpoint stamped for 2: the one in force
+    assert m.held_setpoints == 1  # counted: the trajectory was behind
     assert m.add_state(now + T, (1.0,), now + 3 * T) is Verdict.STALE
+    m.add_setpoint(now + 3 * T, (3.0,), now + 3 * T)
+    m.add_state(now + 3 * T, (3.0,), now + 3 * T)
+    m.add_acceleration(now + 3 * T, (3.0,), now + 3 * T)
+    assert m.take(m.ready())[2] == (3.0,) and m.held_setpoints == 1  # its own setpoint: not held
 
 
 def test_setpoint_schedule_streams_one_ahead_and_repeats_on_resend():

@@ -1,7 +1,9 @@
-"""run_node in real background processes: one signal ends it cleanly, errors are one line."""
+"""run_node in real background processes: one signal ends it cleanly, errors are one line; work that may
+wait is queued once and run when it fits."""
 
 from __future__ import annotations
 
+import math
 import os
 import signal
 import subprocess
@@ -11,7 +13,9 @@ from pathlib import Path
 
 import pytest
 from rrr3_ros.launch import NodeProcess, isolated_env
-from rrr3_ros.node_main import READY_TEXT
+from rrr3_ros.node_main import READY_TEXT, RunnableNode, run_nodes, when_spare
+
+from rrr3_ros import node_main
 
 TINY = Path(__file__).with_name("tiny_node.py")
 EXIT_BOUND_S = 1.0
@@ -128,3 +132,69 @@ def test_exception_in_callback_runs_shutdown_hook_and_gives_status_1(tmp_path, e
     assert status == 1
     assert "failing on purpose at tick 3" in node.log_text()
     assert (tmp_path / "fail.marker").read_text() == "ticks=3\n"
+
+
+
+class _Ticker(RunnableNode):
+    """Deadlines every millisecond for 0.3 s; asks for work that may wait every 10 ms."""
+
+    PERIOD = 0.001
+
+    def __init__(self) -> None:
+        super().__init__("ticker")
+        self.start = time.monotonic()
+        self.k = 0
+        self.deadline: float | None = self.start + self.PERIOD
+        self.work_done: list[tuple[float, float | None]] = []
+        self.create_timer(0.01, lambda: when_spare(self.work, 0.0002))
+
+    def next_deadline(self) -> float | None:
+        return self.deadline
+
+    def spare_time(self, now: float) -> float:
+        return math.inf if self.deadline is None else max(0.0, self.deadline - now - 0.0001)
+
+    def on_deadline(self, now: float) -> None:
+        self.k += 1
+        if self.k >= 300:
+            self.deadline = None
+            self.request_exit(0)
+        else:
+            self.deadline = self.start + (self.k + 1) * self.PERIOD
+
+    def work(self) -> None:
+        self.work_done.append((time.monotonic(), self.deadline))
+
+
+def test_work_given_to_when_spare_runs_in_the_slack_of_a_deadline_loop(env, monkeypatch):
+    """In process: the deferred work runs once per request, before the deadline with the room it asked for
+    (all but a few: a request may wait DEFER_MAX_S at most, then runs whatever the room)."""
+    for key in ("ROS_DOMAIN_ID", "ROS_AUTOMATIC_DISCOVERY_RANGE"):
+        monkeypatch.setenv(key, env[key])
+    made: list[_Ticker] = []
+    assert run_nodes([lambda: made.append(_Ticker()) or made[0]], ["ticker"]) == 0
+    ticker = made[0]
+    assert ticker.k == 300
+    assert 10 <= len(ticker.work_done) <= 31, len(ticker.work_done)
+    fits = [d - t >= 0.0002 for t, d in ticker.work_done if d is not None]
+    assert sum(fits) >= 0.8 * len(fits), ticker.work_done
+
+def test_work_that_must_wait_is_queued_once_and_runs_when_it_fits(monkeypatch):
+    class Busy:
+        def spare_time(self, now: float) -> float:
+            return 0.0
+
+    monkeypatch.setattr(node_main, "_sparing", [Busy()])
+    monkeypatch.setattr(node_main, "_deferred", [])
+    runs: list[int] = []
+
+    def work() -> None:
+        runs.append(1)
+
+    node_main.when_spare(work, 0.001)
+    node_main.when_spare(work, 0.001)
+    assert runs == [] and len(node_main._deferred) == 1  # no slack: queued, once
+    node_main._run_deferred(time.monotonic() + 0.0005)  # not enough room yet
+    assert runs == []
+    node_main._run_deferred(math.inf)
+    assert runs == [1] and node_main._deferred == []

@@ -49,7 +49,7 @@ from rrr3_ros.loop_protocol import (
     Verdict,
 )
 from rrr3_ros.messages import JointOrder, JointPointOut, JointStateOut, PoseOut, mechanism_markers, stamp_ns
-from rrr3_ros.node_main import RunnableNode, run_node
+from rrr3_ros.node_main import RunnableNode, run_node, when_spare
 from rrr3_ros.params import declare_params
 from rrr3_ros.qos import clock_qos, data_qos
 from rrr3_ros.timebase import seconds_to_ns
@@ -68,6 +68,9 @@ COMMANDS = "/joint_commands"
 RT_MIN_FRESH = 0.99
 RT_MIN_RATE = 0.97
 RT_MAX_MISSED = 0.01
+GRAPH_COST_S = 0.0005  # about what check_graph takes here
+DIAGNOSTICS_COST_S = 0.0006  # about what publish_diagnostics takes here
+SPARE_UNANSWERED = 0.3  # of a period: what is left before a tick when an unanswered sample gives way
 SPARE_GUARD = 0.2  # of a period: work that may wait ends this long before a realtime tick
 
 
@@ -136,8 +139,9 @@ class PlantNode(RunnableNode):
         self.wall_start = self.wall_end = 0.0
         steady = Clock(clock_type=ClockType.STEADY_TIME)
         self.create_timer(WATCH_PERIOD_S, self.watch, clock=steady)
-        self.create_timer(GRAPH_PERIOD_S, self.check_graph, clock=steady)
-        self.create_timer(1.0, self.publish_diagnostics, clock=steady)
+        # Work that may wait for the slack of a realtime period (node_main.when_spare).
+        self.create_timer(GRAPH_PERIOD_S, lambda: when_spare(self.check_graph, GRAPH_COST_S), clock=steady)
+        self.create_timer(1.0, lambda: when_spare(self.publish_diagnostics, DIAGNOSTICS_COST_S), clock=steady)
         priority = p.realtime_priority
         if priority and not self.lockstep:
             try:  # the main thread runs the ticks; the middleware's threads keep their scheduling
@@ -281,12 +285,12 @@ class PlantNode(RunnableNode):
 
     def spare_time(self, now: float) -> float:
         """Realtime: how long other work in this process (a recorder's drain) may take now. Nothing while the
-        controller works on this period's sample (its answer comes first), else what is left before the
-        tick less a guard. Lockstep: any (there is no deadline)."""
+        controller works on this period's sample (its answer comes first; an answer later than that is not
+        waited for), else what is left before the tick less a guard. Lockstep: any (there is no deadline)."""
         if self.deadline is None:
             return math.inf
         left = self.deadline - now
-        if left > 0.5 * self.period and not self.prepared:
+        if left > SPARE_UNANSWERED * self.period and not self.prepared:
             return 0.0
         return max(0.0, left - SPARE_GUARD * self.period)
 

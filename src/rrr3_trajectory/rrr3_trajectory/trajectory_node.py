@@ -14,9 +14,11 @@ An unreachable or near-singular path is refused at start-up (exit status 2, the 
 from __future__ import annotations
 
 import sys
+import time
 
 import numpy as np
 from geometry_msgs.msg import PoseStamped
+from rclpy.clock import Clock, ClockType
 from rclpy.qos import DurabilityPolicy, QoSProfile, ReliabilityPolicy
 from rrr3_ros.graph import refresh_guard
 from rrr3_ros.loop_protocol import InputLedger, PublisherGuard, SetpointSchedule
@@ -32,7 +34,8 @@ from trajectory_msgs.msg import JointTrajectory
 from rrr3_trajectory.setpoints import JointSetpoints
 from rrr3_trajectory.trajectory_params import TrajectoryParams, trajectory_setup
 
-BLOCK = 1000  # setpoints computed per vectorised call
+BLOCK = 100  # setpoints computed per vectorised call (about 0.25 ms here)
+BLOCK_COST_S = 0.0004  # slack needed to compute a block ahead
 AHEAD = 3  # periods the setpoints run ahead of the samples (the controller accepts up to its lead, 4)
 SAMPLES = "/joint_states"
 
@@ -60,11 +63,13 @@ class TrajectoryNode(RunnableNode):
         self.out_pose = PoseOut()
         self.published = {"/joint_setpoint": 0, "/desired_pose": 0, "/trajectory_done": 0}
         self.announced = False
-        self.block_start = -1
-        self.block: JointSetpoints | None = None
+        self.blocks: dict[int, JointSetpoints] = {}  # first sample index -> its block (the current and next)
+        self.current = 0  # the block of the newest setpoint published
         # Every sample, in both modes: in realtime the first ones may come in a burst (late first ticks) and
         # the path starts at the first (a keep-last-1 queue would start it at the burst's last).
         self.sub_js = self.create_subscription(JointState, "joint_states", self.on_sample, q)
+        # Realtime stamps are the plant's wall clock, whatever use_sim_time says (the path runs on stamps).
+        self.wall = Clock(clock_type=ClockType.SYSTEM_TIME)
         self.setpoints(0)  # the first block now, not inside the first control period
         self.get_logger().info(
             f"{p.path} path, {p.timing} timing, duration {self.traj.duration:.3f} s, "
@@ -77,7 +82,7 @@ class TrajectoryNode(RunnableNode):
         if self.guard.foreign:
             self.ledger.refuse(SAMPLES, "foreign publisher")
             return
-        verdict = self.schedule.verdict(stamp, None if self.lockstep else self.get_clock().now().nanoseconds)
+        verdict = self.schedule.verdict(stamp, None if self.lockstep else self.wall.now().nanoseconds)
         if verdict is not None:
             self.ledger.note(SAMPLES, verdict)
             if verdict.foreign:
@@ -89,14 +94,26 @@ class TrajectoryNode(RunnableNode):
         for ns in self.schedule.on_sample(stamp):
             self.publish(ns)
 
+    def block(self, start: int) -> JointSetpoints:
+        """The setpoints of sample indices start .. start + BLOCK - 1 (start on the block grid), computed once."""
+        block = self.blocks.get(start)
+        if block is None:
+            # t_i = i T from integer nanoseconds: the times the offline runner reads off the same stamps.
+            block = self.traj.sample_many(np.arange(start, start + BLOCK) * self.period_ns / 1e9)
+            self.blocks = {s: b for s, b in self.blocks.items() if s >= start - BLOCK} | {start: block}
+        return block
+
     def setpoints(self, i: int) -> tuple[int, JointSetpoints]:
         """The block holding sample index i (on the grid from the path's start) and i's row in it."""
         start = i - i % BLOCK
-        if start != self.block_start or self.block is None:
-            # t_i = i T from integer nanoseconds: the times the offline runner reads off the same stamps.
-            self.block = self.traj.sample_many(np.arange(start, start + BLOCK) * self.period_ns / 1e9)
-            self.block_start = start
-        return i - start, self.block
+        self.current = start
+        return i - start, self.block(start)
+
+    def on_idle(self, until: float) -> None:
+        """In a process that keeps deadlines (a composed realtime loop): the next block in the slack, so that
+        no sample waits for it."""
+        if self.current + BLOCK not in self.blocks and until - time.monotonic() > BLOCK_COST_S:
+            self.block(self.current + BLOCK)
 
     def publish(self, ns: int) -> None:
         offset = ns - (self.schedule.start_ns or 0)
