@@ -271,13 +271,27 @@ def test_realtime_through_the_cli_reports_and_analyses(ros_env, tmp_path):
 
 
 def test_an_interrupt_ends_with_the_runs_it_stopped(ros_env, tmp_path):
-    """interrupt() (what SIGINT to `rrr3 paper` calls): the queued runs are not started; once that
-    run_scenarios call has returned, a later run in the same Python process runs normally."""
+    """interrupt() (what SIGINT to `rrr3 paper` calls) stops every run under way, also runs started on their
+    own in other threads, each named 'interrupted'; the queued ones are not started; once every call has
+    returned, a later run in the same Python process runs normally. With nothing under way it does nothing."""
     scenarios = [scenario("triangle", "none", "pid"), scenario("rectangle", "none", "pid")]
+    results: dict[str, object] = {}
+    own = int(ros_env["ROS_DOMAIN_ID"])
+    domains = [own, 101 if own != 101 else 100]  # a domain each
+    threads = [threading.Thread(target=lambda sc=sc, d=d: results.update({sc.name: run_scenario(
+        sc, tmp_path / "a", duration=60.0, domain_id=d)})) for sc, d in zip(scenarios, domains, strict=True)]
+    for t in threads:
+        t.start()
+    for sc in scenarios:  # both loops running
+        log = tmp_path / "a" / sc.name / "loop_container.log"
+        deadline = time.monotonic() + 60
+        while time.monotonic() < deadline and not (log.is_file() and "loop wired" in log.read_text()):
+            time.sleep(0.05)
     interrupt()
-    stopped = run_scenarios(scenarios, tmp_path / "a", duration=0.05)
-    assert [r.status for r in stopped] == ["failed", "failed"]
-    assert all("interrupted" in r.message for r in stopped)
-    assert not list((tmp_path / "a").glob("*/summary.json"))  # never started
-    again = run_scenario(scenarios[0], tmp_path / "b", duration=0.05)
-    assert again.status == "completed", again.message
+    for t in threads:
+        t.join(60)
+    assert {n: (r.status, r.message.split(";")[0][:41]) for n, r in results.items()} == {
+        sc.name: ("failed", "interrupted: the runner was asked to stop") for sc in scenarios}
+    interrupt()  # nothing under way
+    again = run_scenarios(scenarios[:1], tmp_path / "b", duration=0.05)
+    assert again[0].status == "completed", again[0].message

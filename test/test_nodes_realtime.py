@@ -61,15 +61,21 @@ def test_realtime_run_accounts_for_every_tick(ros_env, tmp_path, layout: str) ->
     res = run_scenario(sc, tmp_path, mode="realtime", duration=1.0, layout=layout)
     assert res.status in ("completed", "degraded"), res.message
     _accounting(res)
+    # Diagnostics at their rates while the loop runs (composed: in the slack of a period, at most 50 ms late).
+    with open_recording(res.mcap) as rec:
+        sampled = [log for log, _pub, _msg in rec.messages("/joint_states")]
+    span = (sampled[-1] - sampled[0]) * 1e-9
+    ctrl = [v for _level, _m, v in _plant_diagnostics(res.mcap, "controller_node") if int(v["answers"])]
+    assert len(ctrl) >= 6 * span - 1, (len(ctrl), span)  # 10 Hz, the first and last windows cut
     print(f"realtime {layout}: {res.status}: {res.message}")
 
 
-def _plant_diagnostics(path) -> list[tuple[int, str, dict[str, str]]]:
+def _plant_diagnostics(path, node: str = "plant_node") -> list[tuple[int, str, dict[str, str]]]:
     out = []
     with open_recording(path) as rec:
         for _log, _pub, msg in rec.messages("/diagnostics"):
             for st in msg.status:
-                if st.name.startswith("plant_node"):
+                if st.name.startswith(node):
                     out.append((st.level[0] if isinstance(st.level, bytes) else st.level, st.message,
                                 {kv.key: kv.value for kv in st.values}))
     return out
@@ -92,6 +98,10 @@ def test_an_overloaded_realtime_plant_says_so(ros_env, tmp_path) -> None:
     assert warned, diags[:3]
     assert any("tick rate" in m or "missed deadlines" in m for m, _ in warned), warned[:3]
     assert all("window_rate_hz" in v for _, v in warned)
+    # The controller answers samples that come late: it says so too.
+    ctrl = _plant_diagnostics(res.mcap, "controller_node")
+    assert any(level == int.from_bytes(DiagnosticStatus.WARN, "little") and "latency p99" in m
+               for level, m, _ in ctrl), ctrl[:3]
 
 
 def test_stopped_controller_gives_safe_stop_and_the_loop_resumes(nodes, probe) -> None:

@@ -19,13 +19,14 @@ Each run leaves a folder: `run.mcap`, `params.yaml` (the exact parameters of eve
 
 from __future__ import annotations
 
+import contextlib
 import functools
 import json
 import os
 import random
 import threading
 import time
-from collections.abc import Callable, Sequence
+from collections.abc import Callable, Iterator, Sequence
 from concurrent.futures import ThreadPoolExecutor
 from dataclasses import asdict, dataclass, field
 from pathlib import Path
@@ -77,22 +78,31 @@ _interrupted = threading.Event()  # set by interrupt(): every run stops its node
 INTERRUPTED = "interrupted: the runner was asked to stop (SIGINT/SIGTERM)"
 
 
-_batches = [0]  # run_scenarios calls under way (guarded by _domains_lock)
+_under_way = [0]  # run_scenario and run_scenarios calls not returned yet (guarded by _domains_lock)
 
 
 def interrupt() -> None:
-    """Stop the runs in progress (their nodes get SIGINT, as at a normal end) and start no new one until they
-    have returned (the run_scenarios call, or the run_scenario called on its own); safe to call from a signal
-    handler."""
+    """Stop the runs in progress (their nodes get SIGINT, as at a normal end) and start no new one until every
+    run_scenario and run_scenarios call under way has returned; safe to call from a signal handler. With
+    nothing under way it has no effect."""
     _interrupted.set()
 
 
-def _end_of_interrupt(batch: bool) -> None:
-    """The interrupted work returned: later runs may start again."""
+@contextlib.contextmanager
+def _under_way_call() -> Iterator[None]:
+    """A runner call: the first one clears an interrupt left from before; the last one to return ends the
+    interrupt it saw."""
     with _domains_lock:
-        _batches[0] -= batch
-        if _batches[0] == 0:
+        if _under_way[0] == 0:
             _interrupted.clear()
+        _under_way[0] += 1
+    try:
+        yield
+    finally:
+        with _domains_lock:
+            _under_way[0] -= 1
+            if _under_way[0] == 0:
+                _interrupted.clear()
 
 
 class ExperimentError(ValueError):
@@ -249,13 +259,11 @@ def run_scenario(scenario: Scenario, out_root: Path, mode: str = "lockstep", dur
                                                   60.0 + 2.0 * sim_seconds)
     folder = out_root / scenario.name
     folder.mkdir(parents=True, exist_ok=True)
-    try:
+    with _under_way_call():
         if _interrupted.is_set():  # not started: no summary
             return RunResult(scenario.name, str(folder), "failed", message=INTERRUPTED, mode=mode, layout=layout)
         result = _run_on_a_domain(scenario, folder, mode, layout, n_samples, domain_id, limit,
                                   n_samples == setup.n_samples, on_start)
-    finally:
-        _end_of_interrupt(batch=False)
     (folder / "summary.json").write_text(json.dumps(asdict(result), indent=2))
     return result
 
@@ -292,13 +300,8 @@ def run_scenarios(scenarios: Sequence[Scenario], out_root: Path, jobs: int = 1,
             on_done(res)
         return res
 
-    with _domains_lock:
-        _batches[0] += 1
-    try:
-        with ThreadPoolExecutor(max_workers=max(1, jobs)) as pool:
-            return list(pool.map(one, scenarios))
-    finally:
-        _end_of_interrupt(batch=True)
+    with _under_way_call(), ThreadPoolExecutor(max_workers=max(1, jobs)) as pool:
+        return list(pool.map(one, scenarios))
 
 
 def _run_once(scenario: Scenario, folder: Path, mode: str, layout: str, n_samples: int, domain: int,

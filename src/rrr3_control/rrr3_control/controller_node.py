@@ -42,7 +42,8 @@ from rrr3_control.loop_stats import LoopStats
 Values = tuple[tuple[float, ...], ...]  # one message's joint-ordered arrays
 INPUTS = ("/joint_states", "/joint_accelerations", "/joint_setpoint")
 KEEP_ANSWERS = 8  # answers kept for resends of recent samples
-DIAGNOSTICS_COST_S = 0.0006  # about what publish_diagnostics takes here
+DIAGNOSTICS_COST_S = 0.0004  # about what publish_diagnostics takes here
+RT_MAX_MISSED = 0.01  # realtime: more missed deadlines in a diagnostics window than this share is a WARN
 
 
 class ControllerNode(RunnableNode):
@@ -222,6 +223,17 @@ class ControllerNode(RunnableNode):
                                          "latency_p50_s", "latency_p99_s", "latency_max_s")}
         return values
 
+    def late(self, window: dict[str, Any]) -> list[str]:
+        """Realtime: what in this window says the loop does not hold its rate (nothing in lockstep)."""
+        if self.lockstep or not window["answers"]:
+            return []
+        out = []
+        if window["missed_deadlines"] > RT_MAX_MISSED * window["answers"]:
+            out.append(f"{window['missed_deadlines']} missed deadlines in {window['answers']} answers")
+        if window["latency_p99_s"] > self.period:
+            out.append(f"latency p99 {1e3 * window['latency_p99_s']:.2f} ms over the period")
+        return out
+
     def loop_totals(self) -> dict[str, object]:
         """The run's loop statistics: in lockstep the answers and compute time only (periods, misses and
         latency are wall-clock figures that mean nothing there)."""
@@ -233,12 +245,12 @@ class ControllerNode(RunnableNode):
     def publish_diagnostics(self) -> None:
         if not self.pub_diag.get_subscription_count():
             return  # nobody listens yet (a recorder still discovering us): nothing is published, or lost
-        foreign = [g.describe() for g in self.input_guards.values() if g.foreign]
-        level = DiagnosticStatus.ERROR if self.stale else (DiagnosticStatus.WARN if foreign else DiagnosticStatus.OK)
-        text = "; ".join([("STALE sensor data" if self.stale else "running") + f", {self.ctrl.mode.value}", *foreign])
+        values = self.loop_values(window=True)
+        warnings = [g.describe() for g in self.input_guards.values() if g.foreign] + self.late(values)
+        level = DiagnosticStatus.ERROR if self.stale else (DiagnosticStatus.WARN if warnings else DiagnosticStatus.OK)
+        text = "; ".join([("STALE sensor data" if self.stale else "running") + f", {self.ctrl.mode.value}", *warnings])
         st = DiagnosticStatus(level=level, name="controller_node: loop", hardware_id="rrr3_control", message=text)
-        st.values = [KeyValue(key=k, value=f"{v:.9g}" if isinstance(v, float) else str(v))
-                     for k, v in self.loop_values(window=True).items()]
+        st.values = [KeyValue(key=k, value=f"{v:.9g}" if isinstance(v, float) else str(v)) for k, v in values.items()]
         msg = DiagnosticArray(status=[st])
         msg.header.stamp = self.get_clock().now().to_msg()
         self.pub_diag.publish(msg)

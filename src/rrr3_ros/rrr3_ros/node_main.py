@@ -66,8 +66,8 @@ from rrr3_ros.rcl_params import parse_ros_args
 SPIN_PERIOD_S = 0.05
 # on_idle is called only when at least this much time can be spared (less is not worth a call).
 IDLE_MIN_S = 0.0001
-# Longest wait of work given to when_spare for a slack long enough for it.
-DEFER_MAX_S = 0.25
+# Longest wait of work given to when_spare for a slack long enough for it (a 10 Hz report stays near 10 Hz).
+DEFER_MAX_S = 0.05
 EXECUTORS = ("events", "single")
 EXIT_OK = 0
 EXIT_CALLBACK_ERROR = 1
@@ -240,8 +240,6 @@ def _spin_until_stopped(executor: Executor, nodes: Sequence[Node], stop: _StopRe
             nearest = min(nearest, deadline)
             remaining = deadline - time.monotonic()
             timeout = min(timeout, max(0.0, remaining - node.poll_window()))
-        if nearest == math.inf and _deferred:
-            _run_deferred(math.inf)
         if nearest != idled_for and nearest != math.inf:
             spare = spare_time()
             if spare >= IDLE_MIN_S:
@@ -249,8 +247,9 @@ def _spin_until_stopped(executor: Executor, nodes: Sequence[Node], stop: _StopRe
                 until = time.monotonic() + spare
                 for node in idle:
                     node.on_idle(until)
-                _run_deferred(until)
                 continue  # the deadline may be nearer now than the timeout computed before
+        if _deferred:  # what fits in the slack now, and what has waited DEFER_MAX_S (a loop with no slack)
+            _run_deferred(time.monotonic() + spare_time())
         executor.spin_once(timeout_sec=timeout)
 
 

@@ -68,8 +68,8 @@ COMMANDS = "/joint_commands"
 RT_MIN_FRESH = 0.99
 RT_MIN_RATE = 0.97
 RT_MAX_MISSED = 0.01
-GRAPH_COST_S = 0.0005  # about what check_graph takes here
-DIAGNOSTICS_COST_S = 0.0006  # about what publish_diagnostics takes here
+GRAPH_COST_S = 0.0003  # about what check_graph takes here
+DIAGNOSTICS_COST_S = 0.0004  # about what publish_diagnostics takes here
 SPARE_UNANSWERED = 0.5  # of a period: what is left before a tick when an unanswered sample gives way
 SPARE_GUARD = 0.2  # of a period: work that may wait ends this long before a realtime tick
 
