@@ -8,6 +8,7 @@ from __future__ import annotations
 import json
 import os
 import re
+import shutil
 import signal
 import subprocess
 import sys
@@ -25,6 +26,7 @@ from rrr3_bringup.cli import main as cli_main
 from rrr3_bringup.experiment import RECORD_TOPICS, interrupt, run_scenario, run_scenarios
 from rrr3_bringup.matrix import scenario
 from rrr3_bringup.offline import load_scenario
+from rrr3_bringup.run_data import REJECTED
 from rrr3_ros.launch import isolated_env
 from sensor_msgs.msg import JointState
 
@@ -266,8 +268,20 @@ def test_realtime_through_the_cli_reports_and_analyses(ros_env, tmp_path):
     status = re.search(r"\| triangle-harmonic-pid_afc \| (\w+) \|", table).group(1)
     assert status in ("completed", "degraded")
     assert code == (0 if status == "completed" else 1)
-    run = load_run(tmp_path / "runs" / "triangle-harmonic-pid_afc" / "run.mcap")
+    mcap = tmp_path / "runs" / "triangle-harmonic-pid_afc" / "run.mcap"
+    run = load_run(mcap)
     assert len(run) == 1001
+    # `rrr3 analyse` of the run's folder gives the runner's status and exit status...
+    assert cli_main(["analyse", str(mcap), "--out", str(tmp_path / "a")]) == code
+    assert f"| triangle-harmonic-pid_afc | {status} |" in (tmp_path / "a" / "metrics.md").read_text()
+    # ... and of the recording alone, what the recording supports: commands lacking on more than 1% of the
+    # samples make it 'degraded', named.
+    alone = tmp_path / "alone.mcap"
+    shutil.copyfile(mcap, alone)
+    lacking = run.audit.get("/joint_commands", {}).get("missing", 0)
+    expect = "completed" if lacking <= 0.01 * len(run) and not run.audit_summary(REJECTED) else "degraded"
+    assert cli_main(["analyse", str(alone), "--out", str(tmp_path / "b")]) == (0 if expect == "completed" else 1)
+    assert f"| triangle-harmonic-pid_afc | {expect} |" in (tmp_path / "b" / "metrics.md").read_text()
 
 
 def test_an_interrupt_ends_with_the_runs_it_stopped(ros_env, tmp_path):

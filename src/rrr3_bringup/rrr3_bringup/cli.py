@@ -184,10 +184,38 @@ def _ros(args: argparse.Namespace) -> int:
     return 1 if bad else 0
 
 
+# Realtime: a sample may go unanswered (a stale tick) on this share of ticks in a run that held its rate.
+REALTIME_UNANSWERED = 0.01
+
+
+def judged(run: RunData, path: Path) -> RunData:
+    """The run with the status its recording supports. In a runner's folder (summary.json beside run.mcap):
+    the runner's status and reasons, which count what every node saw. Else from the recording alone:
+    'failed' without samples; 'degraded' when a message was refused or lacks (realtime: commands lacking on
+    more than 1% of samples), naming the counts; else 'completed'."""
+    summary = path.parent / "summary.json"
+    if path.name == "run.mcap" and summary.is_file():
+        try:
+            given = json.loads(summary.read_text())
+            return replace(run, status=str(given["status"]), message=str(given["message"]))
+        except (ValueError, KeyError, TypeError):
+            pass  # unreadable: judge the recording itself
+    if not len(run):
+        return run
+    audit = {t: dict(c) for t, c in run.audit.items()}
+    if run.meta.get("mode") == "realtime":
+        for topic in ("/joint_commands", "/afc_estimate"):
+            if audit.get(topic, {}).get("missing", 0) <= REALTIME_UNANSWERED * len(run):
+                audit.get(topic, {}).pop("missing", None)
+    lacking = replace(run, audit=audit).audit_summary()
+    return replace(run, status="degraded", message=f"refused or lacking: {lacking}") if lacking else run
+
+
 def _analyse(args: argparse.Namespace) -> int:
     """Report (tables, figures, loop diagnostics) from recordings; with --offline, the comparison too.
 
-    Exit status 1 if a recording holds no plant sample (its row reads n/a), else 0."""
+    Each run's status is what its recording supports (`judged`). Exit status 1 if a recording holds no plant
+    sample (its row reads n/a) or any run is not 'completed' (or 'singular'), else 0."""
     from rrr3_bringup.analysis import compare, load_run, loop_diagnostics
     from rrr3_bringup.report import loop_figure
 
@@ -197,7 +225,7 @@ def _analyse(args: argparse.Namespace) -> int:
     lines = ["| run | samples | max abs diff q (rad) | max abs diff tau (Nm) |", "|---|---|---|---|"]
     for f in args.recording:
         path = Path(f).resolve()
-        run = load_run(path)  # named by its rrr3.scenario, else its folder (run.mcap) or file name
+        run = judged(load_run(path), path)  # named by its rrr3.scenario, else its folder (run.mcap) or file name
         runs.append(run)
         if not len(run):
             print(f"rrr3 analyse: {run.name}: {run.message}", file=sys.stderr)
@@ -220,7 +248,7 @@ def _analyse(args: argparse.Namespace) -> int:
     if args.offline:
         (out / "ros_vs_offline.md").write_text("\n".join(lines) + "\n")
         print("\n".join(lines))
-    return 1 if any(not len(r) for r in runs) else 0
+    return 1 if any(not len(r) or r.status not in ("completed", "singular") for r in runs) else 0
 
 
 def parameter_tables() -> str:
