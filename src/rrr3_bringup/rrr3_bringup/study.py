@@ -138,13 +138,16 @@ def _axis_values(key: str, spec: Any) -> list[Any]:
     if isinstance(spec, list):
         if not spec:
             raise _fail(key, "has no values")
+        seen = [json.dumps(v, sort_keys=True, default=str) for v in spec]
+        if len(set(seen)) != len(seen):
+            raise _fail(key, f"lists a value twice: {spec!r}")
         return spec
     if isinstance(spec, Mapping) and len(spec) == 1 and next(iter(spec)) in ("linspace", "logspace"):
         kind, args = next(iter(spec.items()))
         if not (isinstance(args, list) and len(args) == 3):
             raise _fail(f"{key}.{kind}", f"must be [first, last, count], got {args!r}")
         a, b = _number(f"{key}.{kind}[0]", args[0]), _number(f"{key}.{kind}[1]", args[1])
-        n = _count(f"{key}.{kind}[2]", args[2], 1)
+        n = _count(f"{key}.{kind}[2]", args[2], 2)  # a count of 1 would drop the last value
         if kind == "logspace":
             if a <= 0 or b <= 0:
                 raise _fail(f"{key}.logspace", f"needs first and last > 0, got {a!r}, {b!r}")
@@ -167,7 +170,9 @@ def _sampled_points(axes: Mapping[str, Any], sample: Any) -> tuple[tuple[str, ..
         if not isinstance(spec, Mapping) or not {"low", "high"} <= set(spec) or set(spec) - {"low", "high", "log"}:
             raise _fail(f"axes.{key}", f"with 'sample' must be {{low: a, high: b, log: false}}, got {spec!r}")
         lo, hi = _number(f"axes.{key}.low", spec["low"]), _number(f"axes.{key}.high", spec["high"])
-        log = bool(spec.get("log", False))
+        log = spec.get("log", False)
+        if not isinstance(log, bool):
+            raise _fail(f"axes.{key}.log", f"must be true or false, got {log!r}")
         if not hi > lo or (log and lo <= 0):
             raise _fail(f"axes.{key}", f"needs high > low{' > 0 (log)' if log else ''}, got {lo!r}, {hi!r}")
         names.append(key)
@@ -238,8 +243,8 @@ def parse_study(data: Any, source: str = "") -> Study:
     if unknown:
         raise _fail(unknown[0], f"unknown (known: {', '.join(sorted(_KEYS))})")
     name = data.get("name", Path(source).stem if source else "study")
-    if not isinstance(name, str) or not name or "/" in name:
-        raise _fail("name", f"must be a non-empty string without '/', got {name!r}")
+    if not isinstance(name, str) or not name or "/" in name or "\\" in name or name in (".", ".."):
+        raise _fail("name", f"must be a folder name (not '.' or '..', no '/'), got {name!r}")
     scenarios = data.get("scenarios")
     if isinstance(scenarios, str):
         scenarios = [scenarios]
@@ -250,6 +255,8 @@ def parse_study(data: Any, source: str = "") -> Study:
             parse_scenario_name(str(sc))
         except ValueError as exc:
             raise _fail(f"scenarios[{i}]", str(exc)) from None
+        if str(sc) in map(str, scenarios[:i]):
+            raise _fail(f"scenarios[{i}]", f"'{sc}' is listed twice")
     schemas = _schemas()
     fixed_raw = data.get("set", {}) or {}
     if not isinstance(fixed_raw, Mapping):
@@ -267,8 +274,6 @@ def parse_study(data: Any, source: str = "") -> Study:
                     "scenarios as they are")
     for key in axes_raw:
         _spec_of_checked(f"axes.{key}", key)
-        if key == SEED_PARAM:
-            raise _fail(f"axes.{key}", "is set by 'repeats' (seeds 0 .. repeats-1)")
         if key in fixed:
             raise _fail(f"axes.{key}", "is also under 'set'")
     if "sample" in data:
@@ -309,11 +314,24 @@ def parse_study(data: Any, source: str = "") -> Study:
     return study
 
 
+# Parameters of the ROS loop only (timing, supervision, files): a study runs offline, where they change nothing.
+ROS_ONLY = frozenset({
+    *(f"{node}.{name}" for node in ("plant_node", "controller_node", "trajectory_node")
+      for name in ("timing_mode", "min_subscribers", "stats_file", "use_sim_time")),
+    *(f"plant_node.{name}" for name in ("command_timeout", "start_delay", "resend_period", "peer_timeout",
+                                        "realtime_priority", "realtime_poll", "duration")),
+    "controller_node.stale_timeout", "trajectory_node.publish_period"})
+
+
 def _spec_of_checked(where: str, key: str) -> None:
     try:
         _spec_of(key)
     except StudyError as exc:
         raise StudyError(str(exc).replace(f"study key '{key}'", f"study key '{where}'")) from None
+    if key in ROS_ONLY:
+        raise _fail(where, "is a parameter of the ROS loop only: a study runs offline, where it changes nothing")
+    if key == SEED_PARAM:
+        raise _fail(where, "is set by 'repeats' (seeds 0 .. repeats-1)")
 
 
 def _first_runs_load(study: Study) -> None:
@@ -332,6 +350,18 @@ class _StudyLoader(yaml.SafeLoader):
     """YAML with the numbers rcl reads in parameter files: `1e9` is a float, not the string YAML 1.1 makes it."""
 
 
+def _unique_keys(loader: _StudyLoader, node: yaml.MappingNode) -> dict[Any, Any]:
+    """A mapping whose keys are all different (YAML would keep the last of two silently)."""
+    seen: set[Any] = set()
+    for key_node, _ in node.value:
+        key = loader.construct_object(key_node)
+        if key in seen:
+            raise yaml.constructor.ConstructorError(None, None, f"key {key!r} appears twice", key_node.start_mark)
+        seen.add(key)
+    return loader.construct_mapping(node)
+
+
+_StudyLoader.add_constructor(yaml.resolver.BaseResolver.DEFAULT_MAPPING_TAG, _unique_keys)
 _StudyLoader.add_implicit_resolver(
     "tag:yaml.org,2002:float", re.compile(r"^[-+]?[0-9][0-9_]*(?:\.[0-9_]*)?[eE][-+]?[0-9]+$"), list("-+0123456789"))
 

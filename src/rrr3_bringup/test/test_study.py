@@ -51,6 +51,14 @@ def _write(tmp_path: Path, data: dict, name: str = "s.yaml") -> Path:
     ({"plots": [{"kind": "curve", "x": IN, "y": "pos_rmss_mm"}]}, "study key 'plots\\[0\\].y'"),
     ({"axes": {"plant_node.sensors.seed": [1, 2]}}, "is set by 'repeats'"),
     ({"axes": {}}, "study key 'axes': is empty"),
+    ({"set": {"plant_node.sensors.seed": 5}}, "study key 'set.plant_node.sensors.seed': is set by 'repeats'"),
+    ({"axes": {"plant_node.timing_mode": ["lockstep", "realtime"]}}, "ROS loop only"),
+    ({"set": {"plant_node.command_timeout": 1.0}}, "study key 'set.plant_node.command_timeout': is a parameter"),
+    ({"axes": {IN: [0.1, 0.1]}}, "lists a value twice"),
+    ({"axes": {IN: {"linspace": [0.01, 0.34, 1]}}}, "linspace\\[2\\]': must be an integer >= 2"),
+    ({"sample": {"n": 4}, "axes": {IN: {"low": 0.1, "high": 0.2, "log": "false"}}}, "log': must be true or false"),
+    ({"name": ".."}, "study key 'name': must be a folder name"),
+    ({"scenarios": ["triangle-none-pid", "triangle-none-pid"]}, "is listed twice"),
     ({"axes": None}, "study key 'axes': must map"),
 ])
 def test_bad_study_is_refused_in_one_line_naming_the_key(change, message):
@@ -76,7 +84,9 @@ def test_study_files_read_numbers_as_parameter_files_do_and_bad_files_get_one_li
         load_study(tmp_path / "big.yaml")
     (tmp_path / "bin.yaml").write_bytes(bytes(range(256)))
     (tmp_path / "broken.yaml").write_text("axes: [1, 2\nscenarios: {")
-    for name, message in (("bin.yaml", "is not text"), ("broken.yaml", "is not valid YAML")):
+    (tmp_path / "twice.yaml").write_text(text + "duration: 0.5\n")  # YAML would keep the last silently
+    for name, message in (("bin.yaml", "is not text"), ("broken.yaml", "is not valid YAML"),
+                          ("twice.yaml", "is not valid YAML: .*key 'duration' appears twice")):
         with pytest.raises(StudyError, match=f"study file '.*{name}' {message}") as info:
             load_study(tmp_path / name)
         assert "\n" not in str(info.value)
