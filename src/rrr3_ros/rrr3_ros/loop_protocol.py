@@ -34,6 +34,7 @@ EXIT_SINGULAR = 3  # the motion reached the singularity margin
 EXIT_FAILED = 4  # the loop could not go on (a peer silent past peer_timeout, a foreign graph)
 
 T = TypeVar("T")
+UNKNOWN_NODE = "_NODE_NAME_UNKNOWN_"  # what the graph gives for a publisher whose node is not discovered yet
 
 
 class RunState(StrEnum):
@@ -122,8 +123,13 @@ class InputLedger:
         elif verdict is not Verdict.ACCEPTED:
             self.repeats[f"{topic}: {verdict.value}"] += 1
 
-    def foreign(self, topic: str, publishers: Iterable[str]) -> None:
-        self.foreign_publishers.setdefault(topic, set()).update(publishers)
+    def foreign(self, topic: str, publishers: Iterable[str], count: int = 0) -> None:
+        """Publishers seen on `topic` while it had `count` of them; a placeholder for a node not yet discovered
+        is dropped once that many are named."""
+        seen = self.foreign_publishers.setdefault(topic, set())
+        seen.update(publishers)
+        if sum(UNKNOWN_NODE not in n for n in seen) >= max(count, 2):
+            seen.difference_update([n for n in seen if UNKNOWN_NODE in n])
 
     @property
     def clean(self) -> bool:
@@ -149,10 +155,17 @@ class PublisherGuard:
         self.ledger = ledger
         self.publishers: list[str] = []
         self.count = 0
+        self.names_read_at = -math.inf  # monotonic time the names were last read from the graph
 
     @property
     def foreign(self) -> bool:
         return self.count > 1
+
+    def names_pending(self, now: float, every: float = 0.1) -> bool:
+        """While foreign with a publisher the graph could not name yet (discovery still under way): whether
+        to read the names again now (at most every `every` s)."""
+        unknown = len(self.publishers) < self.count or any(UNKNOWN_NODE in n for n in self.publishers)
+        return self.foreign and unknown and now - self.names_read_at >= every
 
     def update(self, publishers: Sequence[str], count: int | None = None) -> bool:
         """Record the current publishers (names, and the matched count if known, which may run ahead of
@@ -161,7 +174,7 @@ class PublisherGuard:
         self.publishers = sorted(publishers)
         self.count = max(len(self.publishers), count or 0)
         if self.foreign:
-            self.ledger.foreign(self.topic, self.publishers)
+            self.ledger.foreign(self.topic, self.publishers, self.count)
         return was != self.foreign
 
     def describe(self) -> str:

@@ -318,3 +318,18 @@ def test_lossy_lockstep_loop_recovers_bit_identically(seed: int):
     assert lossy == clean
     assert lossy_steps > clean_steps  # the losses really happened and were recovered by resends
     assert max(abs(v) for v in clean) > 0.5  # the toy loop really moved
+
+
+def test_a_foreign_publisher_is_named_once_discovery_names_it():
+    """The matched count comes first, the node's name later: the guard asks for the names again (at most every
+    0.1 s) until the graph gives them, and the record keeps the names, not the placeholder."""
+    ledger = InputLedger()
+    g = PublisherGuard("/joint_commands", ledger)
+    unknown = "_NODE_NAMESPACE_UNKNOWN_/_NODE_NAME_UNKNOWN_"
+    assert g.update(["/controller_node"], 1) is False and not g.names_pending(10.0)
+    assert g.update(["/controller_node", unknown], 2) is True
+    g.names_read_at = 10.0
+    assert not g.names_pending(10.05) and g.names_pending(10.2)
+    g.update(["/controller_node", "/intruder"], 2)
+    assert not g.names_pending(20.0)
+    assert ledger.summary()["foreign_publishers"] == {"/joint_commands": ["/controller_node", "/intruder"]}
