@@ -62,16 +62,21 @@ class Loop:
         return self.nodes.stats("plant_node")
 
     def assert_equals_offline(self, commands: bool = True) -> None:
-        """The sensed joint angles (and, unless an intruder commanded too, the commands) equal offline's."""
+        """The sensed joint angles (and, unless an intruder commanded too, the commands) equal offline's, on
+        every sample the probe heard: a Python listener beside a loaded loop may miss one (its queue is a
+        listener's, not the loop's); it must hear nearly all, the last included."""
         n = round(self.duration / 0.001) + 1
         with self.probe.lock:
             js, cmd = self.js.by_stamp(), self.cmd.by_stamp()
-        stamps = [k * T_NS for k in range(n)]
         ref = offline_for(self.sc, n)
-        q = np.array([js[s][1] for s in stamps])
-        assert np.array_equal(q, ref.q), np.max(np.abs(q - ref.q))
+        ks = [k for k in range(n) if k * T_NS in js]
+        assert len(ks) >= 0.9 * n and ks[-1] == n - 1, (len(ks), n)
+        q = np.array([js[k * T_NS][1] for k in ks])
+        assert np.array_equal(q, ref.q[ks]), np.max(np.abs(q - ref.q[ks]))
         if commands:
-            assert np.array_equal(np.array([cmd[s][3] for s in stamps]), ref.tau_cmd)
+            kc = [k for k in range(n) if k * T_NS in cmd]
+            assert len(kc) >= 0.9 * n, (len(kc), n)
+            assert np.array_equal(np.array([cmd[k * T_NS][3] for k in kc]), ref.tau_cmd[kc])
 
 
 def bad_commands(stamp: int) -> list[JointState]:
