@@ -109,7 +109,8 @@ class InputLedger:
 
     refused: Counter[str] = field(default_factory=Counter)  # "topic: reason" -> count
     repeats: Counter[str] = field(default_factory=Counter)  # "topic: duplicate|stale|resend" -> count
-    foreign_publishers: dict[str, set[str]] = field(default_factory=dict)  # topic -> publishers seen
+    # topic -> publishers seen, by node name, each as often as it was there at once (two nodes may share a name)
+    foreign_publishers: dict[str, Counter[str]] = field(default_factory=dict)
 
     def refuse(self, topic: str, reason: str) -> int:
         key = f"{topic}: {reason}"
@@ -126,10 +127,12 @@ class InputLedger:
     def foreign(self, topic: str, publishers: Iterable[str], count: int = 0) -> None:
         """Publishers seen on `topic` while it had `count` of them; a placeholder for a node not yet discovered
         is dropped once that many are named."""
-        seen = self.foreign_publishers.setdefault(topic, set())
-        seen.update(publishers)
-        if sum(UNKNOWN_NODE not in n for n in seen) >= max(count, 2):
-            seen.difference_update([n for n in seen if UNKNOWN_NODE in n])
+        seen = self.foreign_publishers.setdefault(topic, Counter())
+        for name, n in Counter(publishers).items():
+            seen[name] = max(seen[name], n)
+        if sum(n for name, n in seen.items() if UNKNOWN_NODE not in name) >= max(count, 2):
+            for name in [name for name in seen if UNKNOWN_NODE in name]:
+                del seen[name]
 
     @property
     def clean(self) -> bool:
@@ -138,7 +141,7 @@ class InputLedger:
 
     def summary(self) -> dict[str, object]:
         return {"refused": dict(self.refused), "repeats": dict(self.repeats),
-                "foreign_publishers": {t: sorted(p) for t, p in self.foreign_publishers.items()}}
+                "foreign_publishers": {t: sorted(p.elements()) for t, p in self.foreign_publishers.items()}}
 
 
 class PublisherGuard:

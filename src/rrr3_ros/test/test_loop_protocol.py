@@ -110,6 +110,9 @@ def test_publisher_guard_counts_foreign_publishers():
     assert g.update(["/controller_node"]) and not g.foreign
     assert not ledger.clean  # the episode stays on record
     assert ledger.summary()["foreign_publishers"] == {"/joint_commands": ["/controller_node", "/intruder"]}
+    twins = InputLedger()  # a second node of the same name: both on record
+    PublisherGuard("/joint_commands", twins).update(["/controller_node", "/controller_node"], 2)
+    assert twins.summary()["foreign_publishers"] == {"/joint_commands": ["/controller_node", "/controller_node"]}
 
 
 def test_ledger_counts_foreign_verdicts_apart_from_repeats():
@@ -333,3 +336,6 @@ def test_a_foreign_publisher_is_named_once_discovery_names_it():
     g.update(["/controller_node", "/intruder"], 2)
     assert not g.names_pending(20.0)
     assert ledger.summary()["foreign_publishers"] == {"/joint_commands": ["/controller_node", "/intruder"]}
+    twins = InputLedger()  # a second node of the same name: both on record
+    PublisherGuard("/joint_commands", twins).update(["/controller_node", "/controller_node"], 2)
+    assert twins.summary()["foreign_publishers"] == {"/joint_commands": ["/controller_node", "/controller_node"]}
