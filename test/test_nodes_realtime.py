@@ -156,16 +156,21 @@ def _manual_realtime(nodes, probe, duration: float = 0.0, peers: dict | None = N
     return procs, cmd
 
 
+def _commands_in_a_second(probe, cmd) -> tuple[int, int]:
+    """How many commands the probe had heard, before and after one more second."""
+    with probe.lock:
+        before = len(cmd.rows)
+    time.sleep(1.0)
+    with probe.lock:
+        return before, len(cmd.rows)
+
+
 def test_a_killed_trajectory_does_not_stop_the_controller(nodes, probe) -> None:
     """Realtime: SIGKILL of the trajectory: the controller goes on answering every sample with the setpoint
     in force (the plant is not left without commands)."""
     procs, cmd = _manual_realtime(nodes, probe)
     procs["trajectory"].send_signal(signal.SIGKILL)
-    with probe.lock:
-        before = len(cmd.rows)
-    time.sleep(1.0)
-    with probe.lock:
-        after = len(cmd.rows)
+    before, after = _commands_in_a_second(probe, cmd)
     # Not a rate (that is the machine's): the controller still answers, a tenth of the samples at least.
     assert after - before > 100, f"{after - before} commands in the second after the trajectory died"
     procs["controller"].send_signal(signal.SIGINT)
@@ -178,11 +183,7 @@ def test_realtime_peers_on_sim_time_still_answer(nodes, probe) -> None:
     """use_sim_time:=true on the controller and the trajectory (no /clock in realtime): they are driven by the
     plant's stamps, which they compare with the wall clock, so the loop runs as without it."""
     procs, cmd = _manual_realtime(nodes, probe, peers={"use_sim_time": True})
-    with probe.lock:
-        before = len(cmd.rows)
-    time.sleep(1.0)
-    with probe.lock:
-        after = len(cmd.rows)
+    before, after = _commands_in_a_second(probe, cmd)
     assert after - before > 100, f"{after - before} commands in a second"
     for name in ("controller", "trajectory"):
         procs[name].send_signal(signal.SIGINT)
@@ -207,11 +208,7 @@ def test_forged_far_future_stamps_are_refused_and_the_loop_goes_on(nodes, probe)
     probe.node.destroy_publisher(pub_sp)
     probe.node.destroy_publisher(pub_js)
     time.sleep(0.3)
-    with probe.lock:
-        before = len(cmd.rows)
-    time.sleep(1.0)
-    with probe.lock:
-        after = len(cmd.rows)
+    before, after = _commands_in_a_second(probe, cmd)
     assert after - before > 100, f"{after - before} commands in the second after the forgery"
     procs["controller"].send_signal(signal.SIGINT)
     assert procs["controller"].wait(10.0) == 0

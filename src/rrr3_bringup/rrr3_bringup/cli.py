@@ -15,6 +15,8 @@ from dataclasses import asdict, replace
 from pathlib import Path
 from typing import TYPE_CHECKING
 
+from rrr3_ros.loop_protocol import REALTIME_MIN_FRESH
+
 from rrr3_bringup.matrix import paper_matrix, parse_scenario_name
 from rrr3_bringup.metrics import markdown_table, window_ratios
 from rrr3_bringup.offline import Scenario, load_scenario, run_offline
@@ -184,8 +186,7 @@ def _ros(args: argparse.Namespace) -> int:
     return 1 if bad else 0
 
 
-# Realtime: a sample may go unanswered (a stale tick) on this share of ticks in a run that held its rate.
-REALTIME_UNANSWERED = 0.01
+ANSWERS = ("/joint_commands", "/afc_estimate")  # the controller's: one per sample answered
 
 
 def judged(run: RunData, path: Path) -> RunData:
@@ -202,11 +203,10 @@ def judged(run: RunData, path: Path) -> RunData:
             pass  # unreadable: judge the recording itself
     if not len(run):
         return run
-    audit = {t: dict(c) for t, c in run.audit.items()}
-    if run.meta.get("mode") == "realtime":
-        for topic in ("/joint_commands", "/afc_estimate"):
-            if audit.get(topic, {}).get("missing", 0) <= REALTIME_UNANSWERED * len(run):
-                audit.get(topic, {}).pop("missing", None)
+    # Realtime: a sample goes unanswered on a stale tick, which a run that held its rate may have.
+    allowed = (1.0 - REALTIME_MIN_FRESH) * len(run) if run.meta.get("mode") == "realtime" else 0.0
+    audit = {t: {k: v for k, v in c.items() if not (k == "missing" and t in ANSWERS and v <= allowed)}
+             for t, c in run.audit.items()}
     lacking = replace(run, audit=audit).audit_summary()
     return replace(run, status="degraded", message=f"refused or lacking: {lacking}") if lacking else run
 

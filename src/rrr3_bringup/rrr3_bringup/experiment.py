@@ -35,7 +35,7 @@ from typing import Any
 from rrr3_bag.mcap_bag import open_recording
 from rrr3_control.controller_params import CONTROLLER_PARAMS
 from rrr3_ros.launch import DOMAIN_ID_RANGE, LaunchError, NodeProcess, find_executable, isolated_env
-from rrr3_ros.loop_protocol import EXIT_DONE, EXIT_FAILED, EXIT_SINGULAR
+from rrr3_ros.loop_protocol import EXIT_DONE, EXIT_FAILED, EXIT_SINGULAR, REALTIME_MAX_MISSED, REALTIME_MIN_FRESH
 from rrr3_ros.param_spec import dump_param_file, load_param_files, validate_params
 from rrr3_sim.plant_params import PLANT_PARAMS
 from rrr3_trajectory.trajectory_params import TRAJECTORY_PARAMS
@@ -70,8 +70,6 @@ REALTIME_START_DELAY = {"composed": 0.3, "separate": 1.0}
 REALTIME_PRIORITY = 20
 FASTDDS_SETTINGS = ("FASTDDS_BUILTIN_TRANSPORTS", "FASTRTPS_DEFAULT_PROFILES_FILE", "FASTDDS_DEFAULT_PROFILES_FILE")
 REALTIME_RECORDER = {"drain_period_s": 0.0047, "flush_period_s": 0.02}
-REALTIME_MIN_FRESH = 0.99
-REALTIME_MAX_MISSED = 0.01
 _domains_in_use: set[int] = set()
 _domains_lock = threading.Lock()
 _interrupted = threading.Event()  # set by interrupt(): every run stops its nodes, no new run starts

@@ -26,7 +26,7 @@ import numpy as np
 from diagnostic_msgs.msg import DiagnosticArray, DiagnosticStatus, KeyValue
 from rclpy.clock import Clock, ClockType
 from rrr3_ros.graph import refresh_guard
-from rrr3_ros.loop_protocol import InputLedger, PublisherGuard, SampleMatcher, Verdict
+from rrr3_ros.loop_protocol import REALTIME_MAX_MISSED, InputLedger, PublisherGuard, SampleMatcher, Verdict
 from rrr3_ros.messages import JointOrder, JointStateOut, stamp_ns
 from rrr3_ros.node_main import RunnableNode, run_node, when_spare
 from rrr3_ros.params import declare_params, on_param_change
@@ -43,7 +43,6 @@ Values = tuple[tuple[float, ...], ...]  # one message's joint-ordered arrays
 INPUTS = ("/joint_states", "/joint_accelerations", "/joint_setpoint")
 KEEP_ANSWERS = 8  # answers kept for resends of recent samples
 DIAGNOSTICS_COST_S = 0.0004  # about what publish_diagnostics takes here
-RT_MAX_MISSED = 0.01  # realtime: more missed deadlines in a diagnostics window than this share is a WARN
 
 
 class ControllerNode(RunnableNode):
@@ -228,7 +227,7 @@ class ControllerNode(RunnableNode):
         if self.lockstep or not window["answers"]:
             return []
         out = []
-        if window["missed_deadlines"] > RT_MAX_MISSED * window["answers"]:
+        if window["missed_deadlines"] > REALTIME_MAX_MISSED * window["answers"]:
             out.append(f"{window['missed_deadlines']} missed deadlines in {window['answers']} answers")
         if window["latency_p99_s"] > self.period:
             out.append(f"latency p99 {1e3 * window['latency_p99_s']:.2f} ms over the period")

@@ -34,6 +34,11 @@ EXIT_SINGULAR = 3  # the motion reached the singularity margin
 EXIT_FAILED = 4  # the loop could not go on (a peer silent past peer_timeout, a foreign graph)
 
 T = TypeVar("T")
+# Realtime holds its rate when at least this share of ticks gets a fresh command (and at most this share of
+# answers is computed with a held setpoint) and at most REALTIME_MAX_MISSED of the deadlines are missed: the
+# nodes warn, and the runner's 'completed' requires it.
+REALTIME_MIN_FRESH = 0.99
+REALTIME_MAX_MISSED = 0.01
 UNKNOWN_NODE = "_NODE_NAME_UNKNOWN_"  # what the graph gives for a publisher whose node is not discovered yet
 
 
@@ -164,11 +169,14 @@ class PublisherGuard:
     def foreign(self) -> bool:
         return self.count > 1
 
+    @property
+    def unnamed(self) -> bool:
+        """Foreign, with a publisher the graph could not name yet (discovery still under way)."""
+        return self.foreign and (len(self.publishers) < self.count or any(UNKNOWN_NODE in n for n in self.publishers))
+
     def names_pending(self, now: float, every: float = 0.1) -> bool:
-        """While foreign with a publisher the graph could not name yet (discovery still under way): whether
-        to read the names again now (at most every `every` s)."""
-        unknown = len(self.publishers) < self.count or any(UNKNOWN_NODE in n for n in self.publishers)
-        return self.foreign and unknown and now - self.names_read_at >= every
+        """Whether to read the names again now: unnamed, and not read for `every` s."""
+        return self.unnamed and now - self.names_read_at >= every
 
     def update(self, publishers: Sequence[str], count: int | None = None) -> bool:
         """Record the current publishers (names, and the matched count if known, which may run ahead of

@@ -37,6 +37,8 @@ from rosgraph_msgs.msg import Clock as ClockMsg
 from rrr3_model.kinematics import SingularityError, elbows, platform_joints
 from rrr3_ros.graph import refresh_guard
 from rrr3_ros.loop_protocol import (
+    REALTIME_MAX_MISSED,
+    REALTIME_MIN_FRESH,
     AnswerWatchdog,
     CommandTimeout,
     InputLedger,
@@ -65,9 +67,7 @@ WATCH_PERIOD_S = 0.01  # wall: start-up check, lockstep resend/peer watchdog
 GRAPH_PERIOD_S = 0.1  # wall: who publishes on the loop's topics
 COMMANDS = "/joint_commands"
 # Realtime diagnostics turn WARN when the window falls below these (the loop does not hold its rate).
-RT_MIN_FRESH = 0.99
 RT_MIN_RATE = 0.97
-RT_MAX_MISSED = 0.01
 GRAPH_COST_S = 0.0003  # about what check_graph takes here
 DIAGNOSTICS_COST_S = 0.0004  # about what publish_diagnostics takes here
 SPARE_UNANSWERED = 0.5  # of a period: what is left before a tick when an unanswered sample gives way
@@ -435,11 +435,11 @@ class PlantNode(RunnableNode):
         fresh = self._window_fresh / n if n else math.nan
         self._window_fresh = self._window_stale = 0
         warnings = []
-        if n and fresh < RT_MIN_FRESH:
+        if n and fresh < REALTIME_MIN_FRESH:
             warnings.append(f"fresh commands on {100 * fresh:.1f}% of ticks")
         if w["ticks"] > 1 and w["rate_hz"] < RT_MIN_RATE / self.period:
             warnings.append(f"tick rate {w['rate_hz']:.0f} Hz of {1 / self.period:.0f}")
-        if w["ticks"] and w["missed_deadlines"] > RT_MAX_MISSED * w["ticks"]:
+        if w["ticks"] and w["missed_deadlines"] > REALTIME_MAX_MISSED * w["ticks"]:
             warnings.append(f"{w['missed_deadlines']} missed deadlines in {w['ticks']} ticks")
         return {"window_fresh_ratio": round(fresh, 4), **{f"window_{k}": v for k, v in w.items()}}, warnings
 
