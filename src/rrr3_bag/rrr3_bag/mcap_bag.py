@@ -340,7 +340,7 @@ class Rosbag2McapWriter(ClosesOnExit):
         self._span = _Span()
         self._chunk = _OpenChunk()
         self._deferring = False
-        self._close_s_per_message = 1e-6  # what closing a chunk took per message, last time (about 1 us here)
+        self._close_s_per_message = 1e-6  # what closing a chunk took per message, last time
         self._closed = False
         if not self.path.parent.is_dir():
             raise BagWriteError(f"cannot create recording {self.path}: folder {self.path.parent} does not exist")

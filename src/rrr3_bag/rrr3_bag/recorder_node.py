@@ -281,7 +281,7 @@ class RecorderNode(RunnableNode):
         total = 0
         writer = self._session.writer
         try:
-            # Within a budget the chunk is closed only where the close fits (it takes about 1 us a message).
+            # Within a budget the chunk is closed only where the close fits (its cost grows with the messages).
             with writer.deferred_flushes() if until != math.inf else contextlib.nullcontext():
                 for topic, sub in list(self._subs.items()):
                     while (n := self._take(topic, sub, self._depth, until)) == self._depth and until_empty:
