@@ -113,6 +113,9 @@ def test_malformed_input_is_refused_counted_and_changes_nothing(nodes, probe) ->
                    10.0, "the plant and controller to match the probe's publishers")
     with probe.lock:
         now = max(s for s, _ in loop.js.rows)
+    # The controller's answer to `now` first, so that the probe, which hears its own forgeries too, keeps
+    # the controller's command for that stamp (a CI run had the NaN one first).
+    probe.wait_for(lambda: now in loop.cmd.by_stamp(), 10.0, "the controller's answer to the newest sample")
     cmds, sps = bad_commands(now), bad_setpoints(now + 5 * T_NS)
     for msg in cmds:
         pub_cmd.publish(msg)
