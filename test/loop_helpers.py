@@ -73,7 +73,7 @@ class Nodes:
         self.procs: list[NodeProcess] = []
 
     def start(self, node: str, params_files: Sequence[Path] = (), parameters: dict[str, Any] | None = None,
-              tag: str = "") -> NodeProcess:
+              tag: str = "", remappings: dict[str, str] | None = None) -> NodeProcess:
         """Start `node` (its stats_file beside its log, unless it is the recorder)."""
         package, exe = NODES[node]
         name = f"{node}{tag}"
@@ -81,7 +81,7 @@ class Nodes:
         if node != "recorder":
             params.setdefault("stats_file", str(self.stats_path(name)))
         proc = NodeProcess.from_package(package, exe, self.folder / f"{name}.log", env=self.env,
-                                        params_files=params_files, parameters=params)
+                                        params_files=params_files, parameters=params, remappings=remappings)
         self.procs.append(proc)
         return proc
 

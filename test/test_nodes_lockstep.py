@@ -154,6 +154,43 @@ def test_a_flood_from_a_second_commander_pauses_lockstep_and_is_recovered(nodes,
     run.assert_equals_offline(sc, round(duration / 0.001) + 1)
 
 
+def test_commands_in_another_layout_drive_the_plant_as_the_suites_own(nodes, probe) -> None:
+    """A commander of the user's own that sends its JointState in another joint order and with a frame id
+    (not the byte layout the suite's controller sends, which the plant reads without decoding): the plant
+    decodes it, maps the joints by name, and the run equals offline. The probe relays the real controller's
+    commands (remapped away from the plant) in that layout."""
+    sc = scenario("triangle", "constant", "pid_afc")
+    duration = 0.3
+    files = paper_files("path_triangle", "dist_constant", "ctrl_pid_afc")
+    js = probe.record(JointState, "joint_states", joint_state_values)
+    relay = probe.node.create_publisher(JointState, "joint_commands", data_qos())
+    order = [2, 0, 1]
+
+    def forward(msg: JointState) -> None:
+        msg.name = [msg.name[i] for i in order]
+        msg.effort = [msg.effort[i] for i in order]
+        msg.header.frame_id = "base"
+        relay.publish(msg)
+
+    probe.node.create_subscription(JointState, "commands_of_my_own", forward, data_qos())
+    controller = nodes.start("controller_node", files, {"min_subscribers": 1},
+                             remappings={"joint_commands": "commands_of_my_own"})
+    trajectory = nodes.start("trajectory_node", files)
+    plant = nodes.start("plant_node", files, {"duration": duration, "min_subscribers": 3})
+    assert plant.wait(120.0) == 0, plant.log_tail()
+    for proc in (controller, trajectory):
+        proc.send_signal(signal.SIGINT)
+        assert proc.wait(10.0) == 0, proc.log_tail()
+    stats = nodes.stats("plant_node")
+    assert stats["state"] == "DONE" and not stats["ledger"]["refused"], stats["ledger"]
+    n = round(duration / 0.001) + 1
+    with probe.lock:
+        heard = js.by_stamp()
+    assert sorted(heard) == [k * 1_000_000 for k in range(n)]
+    q = np.array([heard[k * 1_000_000][1] for k in range(n)])
+    assert np.array_equal(q, offline_for(sc, n).q) and np.max(np.abs(q[-1] - q[0])) > 1e-4
+
+
 def test_dead_controller_fails_the_run_loudly(nodes, probe) -> None:
     """SIGKILL of the controller: no deadlock and no silent safe stop; after peer_timeout the plant ends
     the run with exit status 4 and a message that names the unanswered sample."""

@@ -27,7 +27,7 @@ from diagnostic_msgs.msg import DiagnosticArray, DiagnosticStatus, KeyValue
 from rclpy.clock import Clock, ClockType
 from rrr3_ros.graph import refresh_guard
 from rrr3_ros.loop_protocol import REALTIME_MAX_MISSED, InputLedger, PublisherGuard, SampleMatcher, Verdict
-from rrr3_ros.messages import JointOrder, JointStateOut, stamp_ns
+from rrr3_ros.messages import JointOrder, JointPointOut, JointStateOut, WireReader, decode, stamp_ns
 from rrr3_ros.node_main import RunnableNode, run_node, when_spare
 from rrr3_ros.params import declare_params, on_param_change
 from rrr3_ros.qos import data_qos
@@ -41,6 +41,7 @@ from rrr3_control.loop_stats import LoopStats
 
 Values = tuple[tuple[float, ...], ...]  # one message's joint-ordered arrays
 INPUTS = ("/joint_states", "/joint_accelerations", "/joint_setpoint")
+SETPOINT_FIELDS = ("positions", "velocities", "accelerations")
 KEEP_ANSWERS = 8  # answers kept for resends of recent samples
 DIAGNOSTICS_COST_S = 0.0004  # about what publish_diagnostics takes here
 
@@ -69,10 +70,14 @@ class ControllerNode(RunnableNode):
         qs = q if self.lockstep else data_qos(1)
         # Publisher counts come from the middleware per message, not from match events: with match-event
         # callbacks on its subscriptions this EventsExecutor crashed (SIGSEGV) when a publisher came and went.
-        self.subs = {topic: self.create_subscription(msg_type, topic[1:], handler, qs)
+        # Inputs arrive as CDR bytes: those in the layout the suite's peers send are read without decoding.
+        self.subs = {topic: self.create_subscription(msg_type, topic[1:], handler, qs, raw=True)
                      for msg_type, topic, handler in ((JointState, "/joint_states", self.on_joint_state),
                                                       (JointTrajectory, "/joint_accelerations", self.on_acceleration),
                                                       (JointTrajectory, "/joint_setpoint", self.on_setpoint))}
+        self.readers = {"/joint_states": WireReader(JointStateOut(self.names)),
+                        "/joint_accelerations": WireReader(JointPointOut(self.names, ("accelerations",))),
+                        "/joint_setpoint": WireReader(JointPointOut(self.names, SETPOINT_FIELDS))}
         self.pub_cmd = self.create_publisher(JointState, "joint_commands", q)
         self.pub_afc = self.create_publisher(JointState, "afc_estimate", q)
         self.pub_diag = self.create_publisher(DiagnosticArray, "/diagnostics", q)
@@ -107,20 +112,24 @@ class ControllerNode(RunnableNode):
         self.get_logger().info(f"parameters changed: {changed}")
 
     # --- inputs ---------------------------------------------------------------------------
-    def _input(self, topic: str, msg: Any, parse: Callable[[Any], Values],
+    def _input(self, topic: str, data: bytes, msg_type: type, parse: Callable[[Any], Values],
                add: Callable[[int, Values, int | None], Verdict]) -> None:
-        """The one boundary of every input: parse and check, refuse what the loop cannot have sent."""
-        try:
-            values = parse(msg)
-        except ValueError as exc:
-            self._refuse(topic, "malformed", str(exc))
-            return
+        """The one boundary of every input: read or decode and check, refuse what the loop cannot have sent."""
+        known = self.readers[topic].read(data)
+        if known is not None:
+            stamp, values = known
+        else:
+            try:
+                msg = decode(data, msg_type, topic)
+                stamp, values = stamp_ns(msg), parse(msg)
+            except ValueError as exc:
+                self._refuse(topic, "malformed", str(exc))
+                return
         guard = self.input_guards[topic]
         refresh_guard(self, guard, self.subs[topic].get_publisher_count())  # a second publisher: refused at once
         if guard.foreign:
             self._refuse(topic, "foreign publisher", guard.describe())
             return
-        stamp = stamp_ns(msg)
         verdict = add(stamp, values, None if self.lockstep else self.wall.now().nanoseconds)
         self.ledger.note(topic, verdict)
         if verdict.foreign:
@@ -134,18 +143,19 @@ class ControllerNode(RunnableNode):
         n = self.ledger.refuse(topic, reason)
         self.get_logger().warning(f"refused {topic} #{n} ({reason}): {detail}", throttle_duration_sec=1.0)
 
-    def on_joint_state(self, msg: JointState) -> None:
+    def on_joint_state(self, data: bytes) -> None:
         self.last_sensor_wall = time.monotonic()
         if self.stale:
             self.stale = False
             self.get_logger().info("sensor data fresh again")
-        self._input("/joint_states", msg, self._parse_state, self.matcher.add_state)
+        self._input("/joint_states", data, JointState, self._parse_state, self.matcher.add_state)
 
-    def on_acceleration(self, msg: JointTrajectory) -> None:
-        self._input("/joint_accelerations", msg, self._parse_acceleration, self.matcher.add_acceleration)
+    def on_acceleration(self, data: bytes) -> None:
+        self._input("/joint_accelerations", data, JointTrajectory, self._parse_acceleration,
+                    self.matcher.add_acceleration)
 
-    def on_setpoint(self, msg: JointTrajectory) -> None:
-        self._input("/joint_setpoint", msg, self._parse_setpoint, self.matcher.add_setpoint)
+    def on_setpoint(self, data: bytes) -> None:
+        self._input("/joint_setpoint", data, JointTrajectory, self._parse_setpoint, self.matcher.add_setpoint)
 
     def _parse_state(self, msg: JointState) -> Values:
         o, order = self.order, self.order.order(msg.name)
@@ -160,9 +170,7 @@ class ControllerNode(RunnableNode):
     def _parse_setpoint(self, msg: JointTrajectory) -> Values:
         pt = _only_point(msg, "joint_setpoint")
         o, order = self.order, self.order.order(msg.joint_names)
-        return (o.values(pt.positions, order, "joint_setpoint.positions"),
-                o.values(pt.velocities, order, "joint_setpoint.velocities"),
-                o.values(pt.accelerations, order, "joint_setpoint.accelerations"))
+        return tuple(o.values(getattr(pt, f), order, f"joint_setpoint.{f}") for f in SETPOINT_FIELDS)
 
     # --- control --------------------------------------------------------------------------
     def answer_ready(self) -> None:

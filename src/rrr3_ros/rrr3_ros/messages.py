@@ -6,17 +6,20 @@ import functools
 import math
 import struct
 from collections.abc import Sequence
+from operator import itemgetter
 from typing import Any
 
 import numpy as np
 from builtin_interfaces.msg import Time
 from geometry_msgs.msg import Point, PoseStamped
+from rclpy.serialization import deserialize_message, serialize_message
 from sensor_msgs.msg import JointState
 from std_msgs.msg import ColorRGBA
 from trajectory_msgs.msg import JointTrajectory, JointTrajectoryPoint
 from visualization_msgs.msg import Marker, MarkerArray
 
 WORLD_FRAME = "world"
+MAX_INPUT_BYTES = 65536  # an input message larger than this is refused before it is decoded (a few k joints)
 
 
 def to_stamp(ns: int) -> Time:
@@ -130,17 +133,21 @@ class _WireTemplate:
     sentinel values. rosbags' serialiser makes the template: its CDR is exact (zero padding, no spare
     bytes), the same bytes a publisher of the message puts on the wire (tested)."""
 
-    def __init__(self, msg: Any, typename: str, slots: Sequence[Sequence[float]]) -> None:
+    def __init__(self, msg: Any, typename: str, slots: Sequence[Sequence[float]], stamps: int = 1) -> None:
         self.buf = bytearray(_typestore().serialize_cdr(msg, typename))
         if self.buf[1] != 1:  # encapsulation CDR_LE: the offsets below are little-endian
             raise RuntimeError("prebuilt messages need little-endian CDR")
-        self._stamp_at = _find(self.buf, struct.pack("<iI", _SENTINEL_SEC, _SENTINEL_NSEC))
-        self.views = [np.frombuffer(self.buf, dtype="<f8", count=len(s),
-                                    offset=_find(self.buf, np.asarray(s, dtype="<f8").tobytes())) for s in slots]
+        self.stamps_at = _find(self.buf, struct.pack("<iI", _SENTINEL_SEC, _SENTINEL_NSEC), stamps)
+        self.stamp_at = self.stamps_at[0]
+        self.slots_at = [_find(self.buf, np.asarray(s, dtype="<f8").tobytes())[0] for s in slots]
+        self.views = [np.frombuffer(self.buf, dtype="<f8", count=len(s), offset=at)
+                      for s, at in zip(slots, self.slots_at, strict=True)]
 
     def fill(self, ns: int, *values: np.ndarray | Sequence[float]) -> bytes:
         """The message stamped `ns` with one value array per slot, as CDR bytes for Publisher.publish."""
-        struct.pack_into("<iI", self.buf, self._stamp_at, *divmod(ns, 1_000_000_000))
+        sec_nanosec = divmod(ns, 1_000_000_000)
+        for at in self.stamps_at:
+            struct.pack_into("<iI", self.buf, at, *sec_nanosec)
         for view, v in zip(self.views, values, strict=True):
             view[:] = v
         return bytes(self.buf)
@@ -149,16 +156,74 @@ class _WireTemplate:
 _SENTINEL_SEC, _SENTINEL_NSEC = 0x5EC0_0DED, 987_654_321
 
 
+class WireReader:
+    """Reads, straight from its CDR bytes, a message in exactly the layout a peer's template sends.
+
+    The inverse of a `_WireTemplate`: the bytes must equal the template's everywhere but the stamp and the
+    float64 slots (same size, joint names, frame, array lengths and padding), and every value must be
+    finite. Such bytes decode to that message whatever the decoder, so `read` gives what decoding and
+    `JointOrder.values` would (the values in the template's joint order, as Python floats) at the cost
+    of one struct call. Anything else (another order or frame, NaN, a foreign serialiser's padding) gives
+    None: the caller decodes the message and checks it the slow way, which names what is wrong.
+    """
+
+    def __init__(self, template: _WireTemplate) -> None:
+        if len(template.stamps_at) != 1:
+            raise ValueError("a WireReader reads messages with one stamp")
+        buf = bytes(template.buf)
+        slots = zip(template.slots_at, template.views, strict=True)
+        variable = sorted([(template.stamp_at, "iI", 2)] + [(at, f"{len(v)}d", len(v)) for at, v in slots])
+        fmt, fixed, spans, at, field = "<", [], [], 0, 0
+        for offset, code, count in variable:
+            if offset > at:  # the bytes between two variable fields: compared whole
+                fmt, fixed, field = fmt + f"{offset - at}s", [*fixed, field], field + 1
+            spans.append(slice(field, field + count))
+            fmt, field, at = fmt + code, field + count, offset + 4 * count * (1 if code == "iI" else 2)
+        if at < len(buf):
+            fmt, fixed = fmt + f"{len(buf) - at}s", [*fixed, field]
+        self._struct = struct.Struct(fmt)
+        self._fixed = itemgetter(*fixed)
+        self._expected = self._fixed(self._struct.unpack(buf))
+        self._stamp, *self._slots = spans
+
+    def read(self, data: bytes) -> tuple[int, tuple[tuple[float, ...], ...]] | None:
+        """(stamp ns, one tuple of floats per slot) when `data` is the template's layout with finite values."""
+        if len(data) != self._struct.size:
+            return None
+        parts = self._struct.unpack(data)
+        if self._fixed(parts) != self._expected:
+            return None
+        values = tuple(parts[s] for s in self._slots)
+        if not math.isfinite(sum(map(sum, values))):  # NaN, inf, or a sum that overflows: the slow path says which
+            return None
+        sec, nanosec = parts[self._stamp]
+        return sec * 1_000_000_000 + nanosec, values
+
+
+def decode(data: bytes, msg_type: type, topic: str) -> Any:
+    """A message of `msg_type` from its CDR bytes; ValueError naming `topic` when it is too large to be one
+    of the loop's (refused before any decoding work) or is not a valid `msg_type` at all."""
+    if len(data) > MAX_INPUT_BYTES:
+        raise ValueError(f"{topic} message of {len(data)} bytes (limit {MAX_INPUT_BYTES})")
+    try:
+        return deserialize_message(data, msg_type)
+    except Exception as exc:  # the middleware's decoder raises its own error types
+        raise ValueError(f"{topic} message does not decode as {msg_type.__name__}: {exc}") from None
+
+
 def _sentinels(n: int, field: int) -> np.ndarray:
     """n doubles no real sample carries, distinct per field (their bytes are searched for once)."""
     return -1.0e300 * (1.0 + 0.001 * (8 * field + np.arange(n)))
 
 
-def _find(buf: bytearray, pattern: bytes) -> int:
-    at = buf.find(pattern)
-    if at < 0 or buf.find(pattern, at + 1) >= 0:
-        raise RuntimeError("prebuilt message: a sentinel is not where exactly one field is")
-    return at
+def _find(buf: bytearray, pattern: bytes, count: int = 1) -> list[int]:
+    """The offsets of `pattern` in `buf`, which must hold it exactly `count` times."""
+    found = [buf.find(pattern)]
+    while found[-1] >= 0:
+        found.append(buf.find(pattern, found[-1] + 1))
+    if len(found) - 1 != count:
+        raise RuntimeError("prebuilt message: a sentinel is not where exactly the fields it marks are")
+    return found[:-1]
 
 
 def _slots(names: Sequence[str], fields: Sequence[str], every: Sequence[str]) -> tuple[dict[str, np.ndarray], list]:
@@ -204,6 +269,28 @@ class PoseOut(_WireTemplate):
         (pose,) = values
         x, y, phi = (float(v) for v in pose)
         return super().fill(ns, (x, y), (math.sin(0.5 * phi), math.cos(0.5 * phi)))
+
+
+class MarkersOut(_WireTemplate):
+    """`mechanism_markers`' MarkerArray; `fill(ns, base, elbows, platform_joints)` gives its CDR bytes (a
+    viewer's message, built at 30 Hz: as Python objects it cost half a realtime period)."""
+
+    def __init__(self, frame: str = WORLD_FRAME) -> None:
+        slots = [_sentinels(2, i) for i in range(len(_LEGS) + len(_PLATE))]
+        msg = mechanism_markers(_SENTINEL_SEC * 1_000_000_000 + _SENTINEL_NSEC, *np.zeros((3, 3, 2)), frame)
+        for marker, part in zip(msg.markers, (slots[:len(_LEGS)], slots[len(_LEGS):]), strict=True):
+            marker.points = [Point(x=x, y=y) for x, y in part]
+        typename = "visualization_msgs/msg/MarkerArray"
+        store = _typestore()  # rclpy's own bytes carry stray padding: through rosbags for exact CDR
+        super().__init__(store.deserialize_cdr(serialize_message(msg), typename), typename, slots, stamps=2)
+
+    def fill(self, ns: int, *values: np.ndarray | Sequence[float]) -> bytes:
+        points = np.stack(values)  # (base, elbows, platform joints) x leg x (x, y)
+        return super().fill(ns, *(points[part, leg] for part, leg in (*_LEGS, *_PLATE)))
+
+
+_LEGS = [(part, leg) for leg in range(3) for part in (0, 1, 1, 2)]  # O_i A_i, A_i B_i for each leg i
+_PLATE = [(2, 0), (2, 1), (2, 2), (2, 0)]  # B1 B2 B3 B1
 
 
 def pose_stamped(ns: int, pose: np.ndarray, frame: str = WORLD_FRAME) -> PoseStamped:

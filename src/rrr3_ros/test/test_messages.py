@@ -11,13 +11,18 @@ from rclpy.executors import SingleThreadedExecutor
 from rclpy.serialization import deserialize_message, serialize_message
 from rrr3_ros.launch import isolated_env
 from rrr3_ros.messages import (
+    MAX_INPUT_BYTES,
     JointOrder,
     JointPointOut,
     JointStateOut,
+    MarkersOut,
     PoseOut,
+    WireReader,
+    decode,
     from_stamp,
     joint_point,
     joint_state,
+    mechanism_markers,
     planar_pose,
     pose_stamped,
     stamp_ns,
@@ -140,16 +145,83 @@ def test_prebuilt_messages_are_the_bytes_a_publisher_sends_and_update_in_place()
     a, b, c = _vec(), _vec(), _vec()
     ns = 1_700_000_000 * 1_000_000_000 + 123_456_789  # a wall-clock stamp (realtime)
     pose = np.array([0.4, 0.3, -0.7])
+    legs = RNG.standard_normal((3, 3, 2))  # base joints, elbows, platform joints: (x, y) per leg
     js = JointStateOut(NAMES)
     first = js.fill(5, a, b, c)
     built = [first, js.fill(ns, c, a, b), JointStateOut(NAMES, ("effort",)).fill(7, a),
              JointPointOut(NAMES, ("accelerations",)).fill(7, a),
              JointPointOut(NAMES, ("positions", "velocities", "accelerations")).fill(9, a, b, c),
-             PoseOut().fill(8, pose)]
+             MarkersOut().fill(ns, *legs), PoseOut().fill(8, pose)]
     wire = _published_bytes([joint_state(5, NAMES, a, b, c), joint_state(ns, NAMES, c, a, b),
                              joint_state(7, NAMES, effort=a), joint_point(7, NAMES, accelerations=a),
-                             joint_point(9, NAMES, a, b, c), pose_stamped(8, pose)])
+                             joint_point(9, NAMES, a, b, c), mechanism_markers(ns, *legs), pose_stamped(8, pose)])
     assert built == wire  # byte for byte, the padding and the length too
     msg = deserialize_message(first, JointState)  # the first bytes are untouched by the later fill
     assert list(msg.name) == list(NAMES) and stamp_ns(msg) == 5 and np.array_equal(msg.effort, c)
     assert np.allclose(planar_pose(deserialize_message(built[-1], PoseStamped)), pose, rtol=0.0, atol=1e-12)
+
+
+SP = ("positions", "velocities", "accelerations")
+LAYOUTS = [  # what each loop input carries: (message type, template, values read through the joint order)
+    (JointState, lambda: JointStateOut(NAMES), lambda m: [(m.name, f) for f in (m.position, m.velocity, m.effort)]),
+    (JointState, lambda: JointStateOut(NAMES, ("effort",)), lambda m: [(m.name, m.effort)]),
+    (JointTrajectory, lambda: JointPointOut(NAMES, ("accelerations",)),
+     lambda m: [(m.joint_names, m.points[0].accelerations)]),
+    (JointTrajectory, lambda: JointPointOut(NAMES, SP),
+     lambda m: [(m.joint_names, getattr(m.points[0], f)) for f in SP]),
+]
+
+
+def _slow(data: bytes, msg_type: type, fields) -> tuple[int, tuple[tuple[float, ...], ...]]:
+    """What the slow path makes of `data`: decoded, then every field through the joint order."""
+    msg = decode(data, msg_type, "/probe")
+    order = JointOrder(NAMES)
+    return stamp_ns(msg), tuple(order.values(v, order.order(list(n)), "field") for n, v in fields(msg))
+
+
+@pytest.mark.parametrize(("msg_type", "template", "fields"), LAYOUTS)
+def test_wire_reader_reads_what_decoding_gives_on_every_byte_flip(msg_type, template, fields) -> None:
+    """A canonical message is read as decoding reads it, bit for bit; a message with any one byte changed is
+    either still read exactly as decoding reads it (a stamp or value byte) or left to the slow path."""
+    out, reader = template(), WireReader(template())
+    good = out.fill(2**40 + 12345, *(_vec() for _ in out.views))
+    assert reader.read(good) == _slow(good, msg_type, fields)
+    read = left = 0
+    for i in range(len(good)):
+        for flip in (0x01, 0x80, 0xFF):
+            data = bytearray(good)
+            data[i] ^= flip
+            got = reader.read(bytes(data))
+            if got is None:
+                left += 1
+                continue
+            read += 1
+            assert got == _slow(bytes(data), msg_type, fields), (i, flip)
+    assert read >= 3 * (8 + 8 * sum(len(v) for v in out.views)) - 30 and left > 3 * 40  # both paths taken
+
+
+def test_wire_reader_leaves_every_other_layout_to_the_slow_path() -> None:
+    reader = WireReader(JointStateOut(NAMES, ("effort",)))
+    a = _vec()
+    other = [JointStateOut(["joint3", "joint1", "joint2"], ("effort",)).fill(7, a),  # another joint order
+             JointStateOut(NAMES, ("effort", "position")).fill(7, a, a),  # another field too
+             JointStateOut(NAMES[:2], ("effort",)).fill(7, a[:2]),  # fewer joints
+             JointStateOut(NAMES, ("effort",)).fill(7, [1.0, float("nan"), 0.0]),
+             JointStateOut(NAMES, ("effort",)).fill(7, [float("inf"), 0.0, 0.0]),
+             JointStateOut(NAMES, ("effort",)).fill(7, [1e308, 1e308, 0.0]),  # finite, its sum is not
+             JointStateOut(NAMES, ("effort",)).fill(7, a) + b"\0\0\0\0",  # spare bytes at the end
+             JointStateOut(NAMES, ("effort",)).fill(7, a)[:-1]]
+    msg = joint_state(7, NAMES, effort=a)
+    msg.header.frame_id = "base"
+    other.append(serialize_message(msg))
+    assert all(reader.read(data) is None for data in other)
+    perm = decode(other[0], JointState, "/joint_commands")
+    assert JointOrder(NAMES).values(perm.effort, JointOrder(NAMES).order(perm.name), "e") == tuple(a[[1, 2, 0]])
+
+
+def test_decode_refuses_oversized_and_undecodable_bytes_naming_the_topic() -> None:
+    huge = serialize_message(joint_state(7, [f"j{i}" for i in range(10**4)], effort=np.ones(10**4)))
+    with pytest.raises(ValueError, match=rf"/joint_commands message of {len(huge)} bytes \(limit {MAX_INPUT_BYTES}\)"):
+        decode(huge, JointState, "/joint_commands")
+    with pytest.raises(ValueError, match="/joint_setpoint message does not decode as JointTrajectory"):
+        decode(b"\x00\x01\x00\x00" + b"\xff" * 40, JointTrajectory, "/joint_setpoint")

@@ -50,7 +50,16 @@ from rrr3_ros.loop_protocol import (
     TickStats,
     Verdict,
 )
-from rrr3_ros.messages import JointOrder, JointPointOut, JointStateOut, PoseOut, mechanism_markers, stamp_ns
+from rrr3_ros.messages import (
+    JointOrder,
+    JointPointOut,
+    JointStateOut,
+    MarkersOut,
+    PoseOut,
+    WireReader,
+    decode,
+    stamp_ns,
+)
 from rrr3_ros.node_main import RunnableNode, run_node, when_spare
 from rrr3_ros.params import declare_params
 from rrr3_ros.qos import clock_qos, data_qos
@@ -118,14 +127,17 @@ class PlantNode(RunnableNode):
         self.out_pose = PoseOut()
         self.out_dist = JointStateOut(self.names, ("effort",))
         self.out_true = JointStateOut(self.names)
+        self.out_markers = MarkersOut()
         self.clock_msg = ClockMsg()
         self.wire_js = self.wire_acc = self.wire_true = b""  # the current sample's and period's CDR bytes
         self.marker_every = max(1, round(MARKER_PERIOD_S / self.period))
         # The loop's inputs and outputs each have one publisher; more is another run or an intruder.
         guarded = [COMMANDS, "/joint_states", "/joint_accelerations"] + (["/clock"] if self.lockstep else [])
         self.input_guards = {t: PublisherGuard(t, self.ledger) for t in guarded}
+        # As CDR bytes: commands in the layout the suite's controller sends are read without decoding.
         self.sub_cmd = self.create_subscription(JointState, "joint_commands", self.on_command,
-                                                q if self.lockstep else data_qos(1))
+                                                q if self.lockstep else data_qos(1), raw=True)
+        self.reader_cmd = WireReader(JointStateOut(self.names, ("effort",)))
         self.k = 0  # index of the current sample (published, its period open)
         self.sample: PlantSample | None = None
         self.sample_due = self.truth_due = False  # analysis topics of the sample / of the closed period not sent yet
@@ -180,18 +192,23 @@ class PlantNode(RunnableNode):
         n = self.ledger.refuse(COMMANDS, reason)
         self.get_logger().warning(f"refused joint_commands #{n} ({reason}): {detail}", throttle_duration_sec=1.0)
 
-    def on_command(self, msg: JointState) -> None:
-        try:
-            effort = self.order.values(msg.effort, self.order.order(msg.name), "joint_commands.effort")
-        except ValueError as exc:
-            self.refuse("malformed", str(exc))
-            return
+    def on_command(self, data: bytes) -> None:
+        known = self.reader_cmd.read(data)
+        if known is not None:
+            stamp, (effort,) = known
+        else:
+            try:
+                msg = decode(data, JointState, COMMANDS)
+                stamp = stamp_ns(msg)
+                effort = self.order.values(msg.effort, self.order.order(msg.name), "joint_commands.effort")
+            except ValueError as exc:
+                self.refuse("malformed", str(exc))
+                return
         guard = self.input_guards[COMMANDS]
         refresh_guard(self, guard, self.sub_cmd.get_publisher_count())  # a second commander: refused from its first
         if guard.foreign:
             self.refuse("foreign publisher", guard.describe())
             return
-        stamp = stamp_ns(msg)
         verdict = (self.lock_gate if self.lockstep else self.rt_gate).offer(stamp, effort)
         self.ledger.note(COMMANDS, verdict)
         if verdict.foreign:
@@ -402,7 +419,7 @@ class PlantNode(RunnableNode):
             self._send("disturbance", self.pub_dist, self.out_dist.fill(ns, s.disturbance))
         if self.k % self.marker_every == 0 and self.listened["mechanism_markers"]():
             robot = self.plant.robot
-            self._send("mechanism_markers", self.pub_markers, mechanism_markers(
+            self._send("mechanism_markers", self.pub_markers, self.out_markers.fill(
                 ns, robot.base_joints, elbows(robot, s.true_position), platform_joints(robot, s.pose)))
 
     def publish_loop_topics(self) -> None:

@@ -22,7 +22,7 @@ from rclpy.clock import Clock, ClockType
 from rclpy.qos import DurabilityPolicy, QoSProfile, ReliabilityPolicy
 from rrr3_ros.graph import refresh_guard
 from rrr3_ros.loop_protocol import InputLedger, PublisherGuard, SetpointSchedule
-from rrr3_ros.messages import JointPointOut, PoseOut, stamp_ns
+from rrr3_ros.messages import JointPointOut, JointStateOut, PoseOut, WireReader, decode, stamp_ns
 from rrr3_ros.node_main import RunnableNode, run_node
 from rrr3_ros.params import declare_params
 from rrr3_ros.qos import data_qos
@@ -67,7 +67,9 @@ class TrajectoryNode(RunnableNode):
         self.current = 0  # the block of the newest setpoint published
         # Every sample, in both modes: in realtime the first ones may come in a burst (late first ticks) and
         # the path starts at the first (a keep-last-1 queue would start it at the burst's last).
-        self.sub_js = self.create_subscription(JointState, "joint_states", self.on_sample, q)
+        # As CDR bytes: only the stamp is read, without decoding when it is the plant's own layout.
+        self.sub_js = self.create_subscription(JointState, "joint_states", self.on_sample, q, raw=True)
+        self.reader = WireReader(JointStateOut(self.names))
         # Realtime stamps are the plant's wall clock, whatever use_sim_time says (the path runs on stamps).
         self.wall = Clock(clock_type=ClockType.SYSTEM_TIME)
         self.setpoints(0)  # the first block now, not inside the first control period
@@ -76,8 +78,17 @@ class TrajectoryNode(RunnableNode):
             f"min singularity measures {self.traj.measures.parallel.min():.3f} (parallel), "
             f"{self.traj.measures.serial.min():.3f} (serial)")
 
-    def on_sample(self, msg: JointState) -> None:
-        stamp = stamp_ns(msg)
+    def on_sample(self, data: bytes) -> None:
+        known = self.reader.read(data)
+        if known is not None:
+            stamp = known[0]
+        else:
+            try:
+                stamp = stamp_ns(decode(data, JointState, SAMPLES))
+            except ValueError as exc:
+                self.ledger.refuse(SAMPLES, "malformed")
+                self.get_logger().warning(f"refused {SAMPLES}: {exc}", throttle_duration_sec=1.0)
+                return
         refresh_guard(self, self.guard, self.sub_js.get_publisher_count())
         if self.guard.foreign:
             self.ledger.refuse(SAMPLES, "foreign publisher")
