@@ -254,10 +254,11 @@ def test_stopped_recorder_never_stalls_the_loop(nodes, probe) -> None:
     loop.assert_equals_offline(min_heard=0.5)
 
 
-@pytest.mark.parametrize("delay", [0.05, 0.3])
+@pytest.mark.parametrize("delay", [0.05, 0.3, 0.6])
 @pytest.mark.parametrize("node", ["plant_node", "controller_node", "trajectory_node"])
 def test_a_signal_at_start_up_exits_zero_within_a_second(ros_env, tmp_path, node: str, delay: float) -> None:
-    """SIGINT while the node still imports (0.05 s) or builds (0.3 s): exit 0, within 1 s, no traceback."""
+    """SIGINT while the node still imports (0.05 s) or builds (0.3, 0.6 s: a plant builds for about a second):
+    exit 0, within 1 s, no traceback."""
     package, exe = NODES[node]
     proc = NodeProcess(find_executable(package, exe, ros_env), tmp_path / f"{node}.log", env=ros_env,
                        params_files=paper_files(*LAYERS))

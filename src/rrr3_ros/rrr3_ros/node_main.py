@@ -8,7 +8,8 @@ The contract:
   ``on_shutdown()``: the executor is driven by ``spin_once`` with a short timeout, so the Python-level
   handler runs even when no ROS work arrives (rclpy's own handlers are disabled; with them a background
   process often stayed blocked in the wait). Before the nodes exist, the installed executables
-  (``src/<package>/bin``) end the process at once.
+  (``src/<package>/bin``) end the process at once; while they are being built (a plant takes about a
+  second), the signal interrupts the building and the process exits 0.
 * An exception while constructing a node (bad parameter, missing file) prints one line
   ``<program>: error: <message>`` on stderr, no traceback, and gives exit status 2.
 * A node ends the run by calling ``request_exit(code)`` (:class:`RunnableNode`): the loop stops before
@@ -159,15 +160,24 @@ def _run_deferred(until: float) -> None:
             item[2]()
 
 
+class _Interrupted(BaseException):
+    """A stop signal while the nodes are still being built: nothing runs yet, so building stops at once."""
+
+
 class _StopRequest:
-    """Set from the signal handler; read by the spin loop in the main thread."""
+    """Set from the signal handler; read by the spin loop in the main thread. While the nodes are built
+    (`starting`), the handler interrupts the building instead: a plant builds for about a second."""
 
     def __init__(self) -> None:
         self.signal_name: str | None = None
+        self.starting = True
 
     def handle(self, signum: int, _frame: FrameType | None) -> None:
         if self.signal_name is None:
             self.signal_name = signal.Signals(signum).name
+        if self.starting:
+            self.starting = False
+            raise _Interrupted
 
 
 def _program_name() -> str:
@@ -287,12 +297,16 @@ def run_nodes(make_nodes: Sequence[Callable[[], Node]], args: list[str] | None =
         spinner = make_executor(executor)
         for make in make_nodes:
             nodes.append(make())
-    except Exception as exc:
-        print(f"{prog}: error: {_one_line(exc)}", file=sys.stderr, flush=True)
+        stop.starting = False
+    except (Exception, _Interrupted) as exc:
+        stop.starting = False
+        interrupted = isinstance(exc, _Interrupted)
+        if not interrupted:
+            print(f"{prog}: error: {_one_line(exc)}", file=sys.stderr, flush=True)
         for node in nodes:
             node.destroy_node()
         rclpy.try_shutdown()
-        return EXIT_STARTUP_ERROR
+        return EXIT_OK if interrupted else EXIT_STARTUP_ERROR
     code = EXIT_OK
     for node in nodes:
         spinner.add_node(node)
