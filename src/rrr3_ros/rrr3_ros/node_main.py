@@ -32,8 +32,9 @@ The contract:
   as some time can be spared (in a realtime loop: right after the period's answer), and sleeps with the
   least timer slack (the kernel's default 50 us would make every wake-up that much later).
 * Periodic work that may wait a little (diagnostics, graph checks) goes through :func:`when_spare`: at
-  once in a process without deadlines, else in the first slack long enough for it (at most
-  ``DEFER_MAX_S`` later), so that a timer firing just before a tick does not make it late.
+  once in a process without deadlines, else in the first slack long enough for it, before ``on_idle``
+  (after ``DEFER_MAX_S``: in the first slack at all), so that a timer firing just before a tick does not
+  make it late, nor its answer.
 
 Executor: ``events`` (rclpy.experimental.EventsExecutor, the default: 6x the round trips of the
 single-threaded executor in one process) or ``single``. This EventsExecutor cannot hand a callback the
@@ -152,10 +153,13 @@ def when_spare(work: Callable[[], object], cost_s: float) -> None:
 
 
 def _run_deferred(until: float) -> None:
-    """The queued work that fits before monotonic time `until` or has waited DEFER_MAX_S (until: inf = all)."""
+    """The queued work that fits before monotonic time `until`, or that has waited DEFER_MAX_S and some time
+    can be spared now (until: inf = all). Never while a deadline's work is still due (no time to spare): run
+    right after a tick, the overdue work made the tick's answer late."""
     for item in list(_deferred):
         now = time.monotonic()
-        if until - now >= item[0] or now - item[1] >= DEFER_MAX_S:
+        slack = until - now
+        if slack >= item[0] or (slack > 0.0 and now - item[1] >= DEFER_MAX_S):
             _deferred.remove(item)
             item[2]()
 
@@ -255,6 +259,8 @@ def _spin_until_stopped(executor: Executor, nodes: Sequence[Node], stop: _StopRe
             if spare >= IDLE_MIN_S:
                 idled_for = nearest
                 until = time.monotonic() + spare
+                if _deferred:  # the small periodic work first: on_idle (a recorder's drain) takes what is left
+                    _run_deferred(until)
                 for node in idle:
                     node.on_idle(until)
                 continue  # the deadline may be nearer now than the timeout computed before

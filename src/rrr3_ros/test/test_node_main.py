@@ -198,3 +198,12 @@ def test_work_that_must_wait_is_queued_once_and_runs_when_it_fits(monkeypatch):
     assert runs == []
     node_main._run_deferred(math.inf)
     assert runs == [1] and node_main._deferred == []
+    # Overdue (waited DEFER_MAX_S): still not while no time can be spared (a tick's answer is due), then in the
+    # first slack, however short.
+    node_main.when_spare(work, 0.001)
+    cost, queued, job = node_main._deferred[0]
+    node_main._deferred[0] = (cost, queued - 2 * node_main.DEFER_MAX_S, job)
+    node_main._run_deferred(time.monotonic())
+    assert runs == [1] and len(node_main._deferred) == 1
+    node_main._run_deferred(time.monotonic() + 0.0001)
+    assert runs == [1, 1] and node_main._deferred == []
