@@ -3,7 +3,7 @@
 Usage (after ``. scripts/env.sh``)::
 
     python bench/bench_lockstep.py [--sim-seconds 5] [--pingpong-seconds 5] [--realtime-seconds 60]
-                                   [--pairs 3] [--startup-runs 3] [--scenario triangle-constant-pid_afc] [--workdir DIR]
+                                   [--pairs 4] [--startup-runs 3] [--scenario triangle-constant-pid_afc] [--workdir DIR]
 
 Each part on its own isolated ROS graph (fresh ROS_DOMAIN_ID, localhost discovery):
 
@@ -11,8 +11,8 @@ Each part on its own isolated ROS graph (fresh ROS_DOMAIN_ID, localhost discover
     for ``--sim-seconds``; ticks/s = samples / wall time of the run (the plant's own count). (a), (b) and (c)
     run with the runner's transport settings (experiment.localhost_transport: Fast DDS shared memory only).
 (b) the bare two-process ping-pong with the plant's message set (bench/pingpong_nodes.py: messages built once,
-    no work; the same executor): round trips/s, and (a) / (b). (a) and (b) run in turn ``--pairs`` times (3):
-    each pair's ratio, then their median and range.
+    no work; the same executor): round trips/s, and (a) / (b). (a) and (b) run in turn ``--pairs`` times (4),
+    which goes first alternating: each pair's ratio, then their median and range.
 (c) lockstep, composed: the same three nodes in one loop_container process; with and without the recorder.
 (d) the main job's start-up: a recorded composed run of one sample through the runner, wall time from
     start to the end of the run (what each of the paper's 12 runs pays beyond its simulated time).
@@ -132,7 +132,7 @@ def main() -> None:
     parser.add_argument("--sim-seconds", type=_positive, default=5.0, help="lockstep sim time per run, s")
     parser.add_argument("--pingpong-seconds", type=_positive, default=5.0, help="wall time of the ping-pong, s")
     parser.add_argument("--realtime-seconds", type=float, default=60.0, help="realtime run, s (0 = skip)")
-    parser.add_argument("--pairs", type=int, default=3, help="(a), (b) measured in turn this many times")
+    parser.add_argument("--pairs", type=int, default=4, help="(a), (b) in turn this often (even: each first as often)")
     parser.add_argument("--startup-runs", type=int, default=3, help="one-sample runs timed for the start-up")
     parser.add_argument("--scenario", default="triangle-constant-pid_afc", help="paper scenario")
     parser.add_argument("--workdir", type=Path, default=None, help="keep logs and stats here")
@@ -144,11 +144,17 @@ def main() -> None:
 
     pairs = []  # (a) and (b) in turn: the machine's speed drifts over minutes, a pair shares its moment
     for i in range(args.pairs):
-        sep = lockstep_separate(workdir, args.scenario, args.sim_seconds)["plant"]["ticks_per_s"]
-        bare = pingpong(workdir, args.pingpong_seconds)
+        # Which goes first alternates: the second of two back-to-back runs was often the faster one here.
+        if i % 2:
+            bare = pingpong(workdir, args.pingpong_seconds)
+            sep = lockstep_separate(workdir, args.scenario, args.sim_seconds)["plant"]["ticks_per_s"]
+        else:
+            sep = lockstep_separate(workdir, args.scenario, args.sim_seconds)["plant"]["ticks_per_s"]
+            bare = pingpong(workdir, args.pingpong_seconds)
         pairs.append((sep, bare))
         print(f"(a) lockstep, separate processes: {sep:8.1f} ticks/s; (b) bare two-process ping-pong, plant's "
-              f"message set: {bare:8.1f} round trips/s; (a) / (b) = {sep / bare:.3f}  [pair {i + 1}]", flush=True)
+              f"message set: {bare:8.1f} round trips/s; (a) / (b) = {sep / bare:.3f}  [pair {i + 1}, "
+              f"{'(b) first' if i % 2 else '(a) first'}]", flush=True)
     ratios = sorted(a / b for a, b in pairs)
     print(f"(a) / (b) over {len(pairs)} pairs: median {statistics.median(ratios):.3f}, "
           f"range {ratios[0]:.3f}-{ratios[-1]:.3f}", flush=True)
