@@ -283,6 +283,7 @@ class RecorderNode(RunnableNode):
         try:
             # Within a budget the chunk is closed only where the close fits (its cost grows with the messages).
             with writer.deferred_flushes() if until != math.inf else contextlib.nullcontext():
+                writer.flush_if_due(until)  # a due close first, while the budget is whole: it grows with waiting
                 for topic, sub in list(self._subs.items()):
                     while (n := self._take(topic, sub, self._depth, until)) == self._depth and until_empty:
                         total += n
