@@ -22,6 +22,7 @@ from rcl_interfaces.msg import Parameter as ParameterMsg
 from rcl_interfaces.msg import ParameterType, ParameterValue
 from rcl_interfaces.srv import GetParameters, SetParameters
 from rosgraph_msgs.msg import Clock
+from rrr3_bag.mcap_bag import open_recording
 from rrr3_bringup.analysis import compare, load_run
 from rrr3_bringup.experiment import run_scenario
 from rrr3_bringup.matrix import scenario
@@ -273,6 +274,34 @@ def test_a_signal_at_start_up_exits_zero_within_a_second(ros_env, tmp_path, node
     assert code == 0, proc.log_text()
     assert took < 1.0, took
     assert "Traceback" not in proc.log_text()
+
+
+@pytest.mark.parametrize("delay", [0.6, 0.9, 1.0, 1.1, 1.2, 1.4])
+def test_a_signal_while_the_composed_loop_is_built_leaves_every_file_readable(ros_env, tmp_path, delay: float) -> None:
+    """SIGINT at moments of a recorded loop_container's start-up (its plant builds for about a second, then the
+    controller, the trajectory and the recorder): exit 0 within 1 s, no traceback; the nodes built so far
+    end as after a run (the plant writes its stats), and a recording, if the recorder had begun one, is
+    complete and readable: a recorder is built to the end before the signal stops the process."""
+    rec = tmp_path / "recorder.yaml"
+    rec.write_text(f"recorder:\n  ros__parameters:\n    output: {tmp_path / 'run.mcap'}\n"
+                   f"plant_node:\n  ros__parameters:\n    stats_file: {tmp_path / 'plant.json'}\n")
+    exe = find_executable("rrr3_bringup", "loop_container", ros_env)
+    proc = NodeProcess([exe, "--nodes", "plant_node,controller_node,trajectory_node,recorder"],
+                       tmp_path / "container.log", env=ros_env, params_files=[*paper_files(*LAYERS), rec])
+    try:
+        time.sleep(delay)
+        proc.send_signal(signal.SIGINT)
+        t0 = time.monotonic()
+        code = proc.wait(5.0)
+        took = time.monotonic() - t0
+    finally:
+        proc.stop()
+    assert code == 0 and "Traceback" not in proc.log_text(), proc.log_text()
+    assert took < 1.0, took
+    if (tmp_path / "run.mcap").exists():
+        with open_recording(tmp_path / "run.mcap") as recording:
+            assert "/joint_states" in recording.topics()
+        assert (tmp_path / "plant.json").exists()  # the plant was built before the recorder: it ended too
 
 
 @pytest.mark.parametrize("sig", [signal.SIGINT, signal.SIGTERM], ids=lambda s: s.name)

@@ -161,6 +161,8 @@ def output_path(text: str, overwrite: bool) -> Path:
 class RecorderNode(RunnableNode):
     """The recorder; ``kwargs`` are rclpy's Node options (e.g. ``parameter_overrides``) for use in-process."""
 
+    interruptible_build = False  # a stop signal while it opens its file waits for it: the file is then closed
+
     def __init__(self, node_name: str = "recorder", **kwargs: Any) -> None:
         super().__init__(node_name, **kwargs)
         c = declare_params(self, RecorderParams)

@@ -9,7 +9,8 @@ The contract:
   handler runs even when no ROS work arrives (rclpy's own handlers are disabled; with them a background
   process often stayed blocked in the wait). Before the nodes exist, the installed executables
   (``src/<package>/bin``) end the process at once; while they are being built (a plant takes about a
-  second), the signal interrupts the building and the process exits 0.
+  second), the signal interrupts the building (a node with ``interruptible_build = False``, a recorder, is
+  built to the end first): the nodes built so far get their ``on_shutdown()``, and the process exits 0.
 * An exception while constructing a node (bad parameter, missing file) prints one line
   ``<program>: error: <message>`` on stderr, no traceback, and gives exit status 2.
 * A node ends the run by calling ``request_exit(code)`` (:class:`RunnableNode`): the loop stops before
@@ -87,6 +88,10 @@ def process_args() -> list[str]:
 
 class RunnableNode(Node):
     """A Node that can end its run under :func:`run_nodes`, with a shutdown hook and optional deadlines."""
+
+    # A stop signal while this node is being built interrupts the building (False: the node is built to
+    # the end, then stops as after a run: a recorder half built would leave a file it cannot close).
+    interruptible_build = True
 
     def __init__(self, node_name: str, **kwargs: object) -> None:
         super().__init__(node_name, **kwargs)
@@ -302,6 +307,9 @@ def run_nodes(make_nodes: Sequence[Callable[[], Node]], args: list[str] | None =
         rclpy.init(args=args, signal_handler_options=SignalHandlerOptions.NO)
         spinner = make_executor(executor)
         for make in make_nodes:
+            stop.starting = bool(getattr(make, "interruptible_build", True))
+            if stop.signal_name is not None:  # signalled while an uninterruptible node was built
+                raise _Interrupted
             nodes.append(make())
         stop.starting = False
     except (Exception, _Interrupted) as exc:
@@ -309,6 +317,11 @@ def run_nodes(make_nodes: Sequence[Callable[[], Node]], args: list[str] | None =
         interrupted = isinstance(exc, _Interrupted)
         if not interrupted:
             print(f"{prog}: error: {_one_line(exc)}", file=sys.stderr, flush=True)
+        else:  # the nodes built so far end as after a run: their on_shutdown (a recorder closes its file)
+            signal.signal(signal.SIGINT, signal.SIG_IGN)
+            signal.signal(signal.SIGTERM, signal.SIG_IGN)
+            for node in nodes:
+                _call_on_shutdown(node, prog)
         for node in nodes:
             node.destroy_node()
         rclpy.try_shutdown()

@@ -207,3 +207,49 @@ def test_work_that_must_wait_is_queued_once_and_runs_when_it_fits(monkeypatch):
     assert runs == [1] and len(node_main._deferred) == 1
     node_main._run_deferred(time.monotonic() + 0.0001)
     assert runs == [1, 1] and node_main._deferred == []
+
+
+_BUILD_LOG: list[str] = []
+
+
+class _Built(RunnableNode):
+    """Signals its own process half way through its constructor; records how far it got and its shutdown."""
+
+    def __init__(self) -> None:
+        super().__init__("second")
+        os.kill(os.getpid(), signal.SIGINT)
+        for _ in range(1000):  # the handler runs between bytecodes: give it some
+            pass
+        _BUILD_LOG.append("second built")
+
+    def on_shutdown(self) -> None:
+        _BUILD_LOG.append("second shut down")
+
+
+class _Whole(_Built):
+    interruptible_build = False
+
+
+@pytest.mark.parametrize(("second", "expect"), [
+    (_Built, ["first shut down"]),  # the second's building is cut; the first ends as after a run
+    (_Whole, ["second built", "first shut down", "second shut down"]),  # built to the end, then both end
+])
+def test_a_signal_while_building_interrupts_it_unless_the_node_forbids_it(env, monkeypatch, second, expect):
+    for key in ("ROS_DOMAIN_ID", "ROS_AUTOMATIC_DISCOVERY_RANGE"):
+        monkeypatch.setenv(key, env[key])
+    saved = signal.getsignal(signal.SIGINT), signal.getsignal(signal.SIGTERM)
+    _BUILD_LOG.clear()
+
+    class _First(RunnableNode):
+        def __init__(self) -> None:
+            super().__init__("first")
+
+        def on_shutdown(self) -> None:
+            _BUILD_LOG.append("first shut down")
+
+    try:
+        assert run_nodes([_First, second], ["building"]) == 0
+    finally:
+        signal.signal(signal.SIGINT, saved[0])
+        signal.signal(signal.SIGTERM, saved[1])
+    assert _BUILD_LOG == expect
