@@ -193,14 +193,15 @@ def test_commands_in_another_layout_drive_the_plant_as_the_suites_own(nodes, pro
 
 def test_dead_controller_fails_the_run_loudly(nodes, probe) -> None:
     """SIGKILL of the controller: no deadlock and no silent safe stop; after peer_timeout the plant ends
-    the run with exit status 4 and a message that names the unanswered sample."""
-    run = ManualRun(nodes, probe, ("path_triangle", "dist_none", "ctrl_pid"), 0.0, peer_timeout=1.0)
+    the run with exit status 4 and a message that names the unanswered sample. (3 s: the timeout also runs
+    while the controller still discovers its readers, which took over 1 s once on a loaded CI machine.)"""
+    run = ManualRun(nodes, probe, ("path_triangle", "dist_none", "ctrl_pid"), 0.0, peer_timeout=3.0)
     probe.wait_for(lambda: len(run.js.rows) > 50, 60.0, "a running loop")
     run.controller.send_signal(signal.SIGKILL)
     assert run.plant.wait(30.0) == EXIT_FAILED, run.plant.log_tail()
     stats = nodes.stats("plant_node")
     assert stats["state"] == "FAILED" and stats["safe_stops"] == 0
-    assert "no command answered sample" in stats["message"] and "for 1.0 s" in stats["message"], stats["message"]
+    assert "no command answered sample" in stats["message"] and "for 3.0 s" in stats["message"], stats["message"]
 
 
 def test_a_second_plant_on_the_domain_disturbs_both_runs_loudly(nodes, probe, tmp_path: Path) -> None:
