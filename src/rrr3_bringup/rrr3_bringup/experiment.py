@@ -358,14 +358,15 @@ def _run_once(scenario: Scenario, folder: Path, mode: str, layout: str, n_sample
 def _wait(plant: NodeProcess, procs: dict[str, NodeProcess], limit: float) -> int | None:
     """The plant's exit status once it ends the run; None when the limit passed or another node died first."""
     deadline = time.monotonic() + limit
-    while time.monotonic() < deadline and not _interrupted.is_set():
+    while True:
         rc = plant.poll()
-        if rc is not None:
+        if rc is not None:  # a plant that ended gives the run's status, even if an interrupt came meanwhile
             return rc
+        if time.monotonic() >= deadline or _interrupted.is_set():
+            return None
         if any(p.poll() is not None for p in procs.values()):
             return None  # a node died under a running plant: the loop cannot finish
         time.sleep(0.02)
-    return None
 
 
 def _stop_all(procs: dict[str, NodeProcess]) -> dict[str, int | None]:
