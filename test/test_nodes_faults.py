@@ -258,6 +258,18 @@ def test_stopped_recorder_leaves_the_physics_and_the_counts_right(nodes, probe) 
     loop.assert_equals_offline(min_heard=0.5)
 
 
+def _interrupt_after(proc: NodeProcess, delay: float) -> tuple[int, float]:
+    """SIGINT to `proc` `delay` s after its start: (exit status, seconds from the signal to the exit)."""
+    try:
+        time.sleep(delay)
+        proc.send_signal(signal.SIGINT)
+        t0 = time.monotonic()
+        code = proc.wait(5.0)
+        return code, time.monotonic() - t0
+    finally:
+        proc.stop()
+
+
 @pytest.mark.parametrize("delay", [0.05, 0.3, 0.6])
 @pytest.mark.parametrize("node", ["plant_node", "controller_node", "trajectory_node"])
 def test_a_signal_at_start_up_exits_zero_within_a_second(ros_env, tmp_path, node: str, delay: float) -> None:
@@ -266,14 +278,7 @@ def test_a_signal_at_start_up_exits_zero_within_a_second(ros_env, tmp_path, node
     package, exe = NODES[node]
     proc = NodeProcess(find_executable(package, exe, ros_env), tmp_path / f"{node}.log", env=ros_env,
                        params_files=paper_files(*LAYERS))
-    try:
-        time.sleep(delay)
-        proc.send_signal(signal.SIGINT)
-        t0 = time.monotonic()
-        code = proc.wait(5.0)
-        took = time.monotonic() - t0
-    finally:
-        proc.stop()
+    code, took = _interrupt_after(proc, delay)
     assert code == 0, proc.log_text()
     assert took < 1.0, took
     assert "Traceback" not in proc.log_text()
@@ -291,14 +296,7 @@ def test_a_signal_while_the_composed_loop_is_built_leaves_every_file_readable(ro
     exe = find_executable("rrr3_bringup", "loop_container", ros_env)
     proc = NodeProcess([exe, "--nodes", "plant_node,controller_node,trajectory_node,recorder"],
                        tmp_path / "container.log", env=ros_env, params_files=[*paper_files(*LAYERS), rec])
-    try:
-        time.sleep(delay)
-        proc.send_signal(signal.SIGINT)
-        t0 = time.monotonic()
-        code = proc.wait(5.0)
-        took = time.monotonic() - t0
-    finally:
-        proc.stop()
+    code, took = _interrupt_after(proc, delay)
     assert code == 0 and "Traceback" not in proc.log_text(), proc.log_text()
     assert took < 1.0, took
     if (tmp_path / "run.mcap").exists():
