@@ -8,8 +8,9 @@ Usage (after ``. scripts/env.sh``)::
 Each part on its own isolated ROS graph (fresh ROS_DOMAIN_ID, localhost discovery):
 
 (a) lockstep, separate processes: plant_node, controller_node, trajectory_node as ``ros2 run`` starts them,
-    for ``--sim-seconds``; ticks/s = samples / wall time of the run (the plant's own count). (a), (b) and (c)
-    run with the runner's transport settings (experiment.localhost_transport: Fast DDS shared memory only).
+    for ``--sim-seconds``; ticks/s = samples / wall time of the run (the plant's own count). Every part has
+    the runner's transport: localhost discovery, under which rmw_fastrtps uses Fast DDS's shared memory
+    between processes (and UDP on 127.0.0.1 where a reader asks for it).
 (b) the bare two-process ping-pong with the plant's message set (bench/pingpong_nodes.py: messages built once,
     no work; the same executor): round trips/s, and (a) / (b). (a) and (b) run in turn ``--pairs`` times (4),
     which goes first alternating: each pair's ratio, then their median and range.
@@ -36,7 +37,7 @@ import sys
 import tempfile
 from pathlib import Path
 
-from rrr3_bringup.experiment import localhost_transport, run_scenario
+from rrr3_bringup.experiment import run_scenario
 from rrr3_bringup.matrix import parse_scenario_name
 from rrr3_ros.launch import NodeProcess, find_executable, isolated_env
 from rrr3_ros.node_main import READY_TEXT
@@ -73,7 +74,7 @@ def _stats(workdir: Path, tag: str) -> dict[str, dict]:
 
 def lockstep_separate(workdir: Path, scenario: str, seconds: float) -> dict[str, dict]:
     files = [*parse_scenario_name(scenario).param_files, _plant_overrides(workdir, "sep", seconds, "lockstep", 2)]
-    env = localhost_transport(isolated_env())  # the runner's transport settings
+    env = isolated_env()  # the runner's graph: fresh domain, localhost discovery
     procs = [NodeProcess.from_package(pkg, exe, workdir / f"sep_{exe}.log", env=env, params_files=files)
              for pkg, exe in NODES]
     try:
@@ -99,7 +100,7 @@ def lockstep_composed(workdir: Path, scenario: str, seconds: float, record: bool
                        "/joint_commands, /platform_pose, /disturbance, /joint_states_true, /afc_estimate]\n")
         files.append(rec)
         nodes += ",recorder"
-    env = localhost_transport(isolated_env())  # the runner's transport settings
+    env = isolated_env()  # the runner's graph: fresh domain, localhost discovery
     exe = find_executable("rrr3_bringup", "loop_container", env)
     with NodeProcess([exe, "--nodes", nodes], workdir / f"{tag}.log", env=env, params_files=files) as proc:
         code = proc.wait(timeout=120 + 20 * seconds)
@@ -110,7 +111,7 @@ def lockstep_composed(workdir: Path, scenario: str, seconds: float, record: bool
 
 def pingpong(workdir: Path, seconds: float) -> float:
     """Round trips/s of the bare ping-pong with the plant's message set."""
-    env = localhost_transport(isolated_env())  # the runner's transport settings
+    env = isolated_env()  # the runner's graph: fresh domain, localhost discovery
     script = [sys.executable, str(HERE / "pingpong_nodes.py")]
     with NodeProcess([*script, "pong", "--set", "plant"], workdir / "pong.log", env=env) as pong:
         pong.wait_for_log(READY_TEXT, timeout=60.0)

@@ -225,37 +225,77 @@ def test_two_runs_on_one_domain_never_both_complete(ros_env, tmp_path) -> None:
     print(statuses, [r.message[:120] for r in results])
 
 
+def _samples_late_in_a_stop(recorder: NodeProcess, probe: Probe, js: Any) -> int:
+    """SIGSTOP the recorder for 3 s: the joint_states samples the probe heard in the stop's last 1.5 s. A
+    publisher that waits for a stopped shared-memory reader starts waiting once the middleware has found the
+    reader frozen (within about a second), so the early part of the stop tells nothing."""
+    recorder.send_signal(signal.SIGSTOP)
+    try:
+        time.sleep(1.5)
+        with probe.lock:
+            before = len(js.rows)
+        time.sleep(1.5)
+        with probe.lock:
+            return len(js.rows) - before
+    finally:
+        recorder.send_signal(signal.SIGCONT)
+
+
+def _recorded_joint_states(recorder: NodeProcess, mcap: Path) -> int:
+    assert recorder.stop() == 0, recorder.log_tail()
+    with open_recording(mcap) as rec:
+        return rec.counts().get("/joint_states", 0)
+
+
 def test_stopped_recorder_leaves_the_physics_and_the_counts_right(nodes, probe) -> None:
-    """Lockstep, separate processes, the recorder stopped (SIGSTOP) for 2 s mid-run: the run ends with the
-    offline physics, and what the recorder missed (if anything) is counted. The loop goes on meanwhile in
-    nearly every run (2458-2745 samples during the stop in three local runs); in one CI clone the
-    publishers waited for the stopped reader instead (2 samples, nothing lost). That is the README's known
-    limit of a stopped reader in another process, so it is printed, not asserted."""
+    """Lockstep, separate processes, the recorder stopped (SIGSTOP) for 3 s mid-run: the loop goes on
+    meanwhile (the recorder receives over UDP: a writer waits for a stopped shared-memory reader; on shared
+    memory this run once had 2 samples in 2 s of stop), the run ends with the offline physics and no safe
+    stop, and the recorder holds no more than was published."""
     mcap = nodes.folder / "run.mcap"
     recorder = nodes.start("recorder", parameters={"output": str(mcap), "topics": ["/joint_states", "/joint_commands"]})
     recorder.wait_for_log("ready: spinning", timeout=60.0)
-    loop = Loop(nodes, probe, 4.0, min_subscribers=4)
+    loop = Loop(nodes, probe, 10.0, min_subscribers=4)  # longer than the stop at any speed here
     loop.wait_samples(100)
-    recorder.send_signal(signal.SIGSTOP)
-    with probe.lock:
-        before = len(loop.js.rows)
-    time.sleep(2.0)
-    with probe.lock:
-        during = len(loop.js.rows) - before
-    recorder.send_signal(signal.SIGCONT)
+    late = _samples_late_in_a_stop(recorder, probe, loop.js)
     stats = loop.finish()
     assert stats["state"] == "DONE" and stats["safe_stops"] == 0, stats
-    assert recorder.stop() == 0, recorder.log_tail()
-    from rrr3_bag.mcap_bag import open_recording
-
-    with open_recording(mcap) as rec:
-        recorded = rec.counts()
-    published = stats["published"]["/joint_states"]
-    assert recorded["/joint_states"] <= published
-    print(f"{during} samples during the 2 s stop; recorded {recorded['/joint_states']} of {published}")
+    recorded, published = _recorded_joint_states(recorder, mcap), stats["published"]["/joint_states"]
+    print(f"{late} samples in the last 1.5 s of the 3 s stop; recorded {recorded} of {published}")
+    assert late >= 200, late  # 1500-3000 here; a loop held by the stopped reader: none
+    assert recorded <= published
     # The probe is a reader too: beside the stopped recorder it lost a third of the samples in one CI-like run
-    # (2620 of 4001); the loop itself did not wait (`during` above), and what the probe heard is exact.
+    # (2620 of 4001); what it heard is exact.
     loop.assert_equals_offline(min_heard=0.5)
+
+
+def test_stopped_recorder_does_not_hold_a_realtime_loop(nodes, probe) -> None:
+    """Realtime, separate processes, the recorder stopped for 3 s: the plant keeps publishing its 1 kHz
+    samples through the stop (on shared memory the loop's nodes waited for the stopped reader: 2300-3000
+    missed deadlines in a 4 s stop, and safe stops), and the run ends DONE."""
+    files = paper_files("path_triangle", "dist_none", "ctrl_pid")
+    rt = {"timing_mode": "realtime"}
+    mcap = nodes.folder / "run.mcap"
+    recorder = nodes.start("recorder", parameters={"output": str(mcap), "topics": ["/joint_states", "/joint_commands"]})
+    recorder.wait_for_log("ready: spinning", timeout=60.0)
+    js = probe.record(JointState, "joint_states")
+    ctrl = nodes.start("controller_node", files, rt)
+    traj = nodes.start("trajectory_node", files, rt)
+    plant = nodes.start("plant_node", files, {**rt, "duration": 5.0, "min_subscribers": 3})
+    probe.wait_for(lambda: len(js.rows) > 300, 60.0, "0.3 s of the realtime run")
+    late = _samples_late_in_a_stop(recorder, probe, js)
+    assert plant.wait(60.0) == 0, plant.log_tail()
+    for proc in (ctrl, traj):
+        proc.send_signal(signal.SIGINT)
+        assert proc.wait(10.0) == 0, proc.log_tail()
+    stats = nodes.stats("plant_node")
+    recorded = _recorded_joint_states(recorder, mcap)
+    print(f"{late} samples in the last 1.5 s of the 3 s stop; recorded {recorded} of "
+          f"{stats['published']['/joint_states']}; safe stops {stats['safe_stops']}, missed deadlines "
+          f"{stats['realtime']['missed_deadlines']}")
+    assert late >= 500, late  # 1500 at 1 kHz, however late; a loop held by the stopped reader: none
+    assert stats["state"] == "DONE"
+    assert recorded < stats["published"]["/joint_states"]  # the stop's messages are missed, not waited for
 
 
 def _interrupt_after(proc: NodeProcess, delay: float) -> tuple[int, float]:

@@ -11,6 +11,7 @@ setup(
     data_files=[
         ("share/ament_index/resource_index/packages", ["resource/" + package_name]),
         ("share/" + package_name, ["package.xml", *glob("README.md")]),
+        ("share/" + package_name, ["config/fastdds_udp_readers.xml"]),
         # The executables as plain files where ros2 run looks: their first lines handle a signal before the
         # (slow) imports; a console_scripts wrapper would first import importlib.metadata or pkg_resources.
         ("lib/" + package_name, ["bin/recorder_node", "bin/playback_node"]),

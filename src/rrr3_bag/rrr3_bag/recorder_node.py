@@ -15,7 +15,9 @@ QoS and loss. Each topic is subscribed raw with the publishers' type, reliable (
 and keep-last ``queue_depth`` (default 10 000 samples, seconds of the loop's traffic). Reliable
 lets DDS repair a short hiccup from the publishers' own history; keep-last (not keep-all) means the
 recorder accepts and acknowledges whatever arrives and so never holds a publisher back: what it
-cannot keep up with is dropped from its own history, not queued in the loop. Measured
+cannot keep up with is dropped from its own history, not queued in the loop. Run as its own process
+(``recorder_node``) it receives over UDP, not Fast DDS's shared memory, which makes a writer wait for
+a stopped reader (:mod:`rrr3_bag.transport`; a user's own Fast DDS profile is left as it is). Measured
 (bench/bench_recorder.py --stall): five reliable keep-last-100 publishers at 3 kHz keep their
 rate and their publish() times while this recorder is stopped for 2 s; the messages it missed
 are the gaps in each publisher's sequence numbers, counted per topic (:mod:`rrr3_bag.session`),
@@ -41,6 +43,7 @@ from __future__ import annotations
 import contextlib
 import importlib
 import math
+import os
 import sys
 import time
 from dataclasses import dataclass, field
@@ -67,6 +70,7 @@ from rrr3_bag.mcap_bag import (
     Rosbag2McapWriter,
 )
 from rrr3_bag.session import PUBLISH_TIMES, RecordingSession
+from rrr3_bag.transport import PROFILE_VARIABLES, installed_share, udp_readers_profile
 
 QUEUE_DEPTH = 10_000
 STARVED_S = 0.05  # longest wait for spare time before a drain takes everything (the queues hold seconds)
@@ -324,6 +328,11 @@ def _never_called(_msg: object) -> None:
 
 
 def main() -> None:
+    # In a process of its own the recorder receives over UDP, so that stopping it cannot stall a publisher
+    # (rrr3_bag.transport); inside loop_container the loop's nodes deliver in-process and keep their transport.
+    profile = udp_readers_profile(os.environ, installed_share())
+    if profile is not None:
+        os.environ[PROFILE_VARIABLES[0]] = str(profile)
     sys.exit(run_node(RecorderNode))
 
 

@@ -68,7 +68,6 @@ REALTIME_START_DELAY = {"composed": 0.3, "separate": 1.0}
 # plant's, so that it cannot lock onto the part of the period that is never spare), and closes small chunks
 # (a flush of 20 ms of messages fits in the slack; one of 0.5 s would take milliseconds).
 REALTIME_PRIORITY = 20
-FASTDDS_SETTINGS = ("FASTDDS_BUILTIN_TRANSPORTS", "FASTRTPS_DEFAULT_PROFILES_FILE", "FASTDDS_DEFAULT_PROFILES_FILE")
 REALTIME_RECORDER = {"drain_period_s": 0.0047, "flush_period_s": 0.02}
 _domains_in_use: set[int] = set()
 _domains_lock = threading.Lock()
@@ -148,19 +147,6 @@ def used_parameters(scenario: Scenario, overrides: dict[str, dict[str, Any]]) ->
         values.pop("use_sim_time", None)
         out[node] = validate_params(specs, values, node)
     return out
-
-
-def localhost_transport(env: dict[str, str]) -> dict[str, str]:
-    """`env` (a run's isolated, localhost-only environment) with Fast DDS on its shared-memory transport
-    alone, unless Fast DDS is configured there already: between processes a message then costs less than
-    with UDP beside it (bench/bench_lockstep.py, separate processes and the bare ping-pong). Listeners with
-    the default transports (ros2 topic echo) still discover the run's nodes and hear them over shared memory."""
-    if env.get("ROS_AUTOMATIC_DISCOVERY_RANGE", "").strip().upper() != "LOCALHOST" or env.get("ROS_STATIC_PEERS"):
-        return env
-    configured = any(k in env for k in FASTDDS_SETTINGS)
-    if configured or env.get("RMW_IMPLEMENTATION", "rmw_fastrtps_cpp") != "rmw_fastrtps_cpp":
-        return env
-    return {**env, "FASTDDS_BUILTIN_TRANSPORTS": "SHM"}
 
 
 @functools.cache
@@ -311,7 +297,7 @@ def _run_once(scenario: Scenario, folder: Path, mode: str, layout: str, n_sample
         f.unlink(missing_ok=True)
     params_file = folder / "params.yaml"
     params_file.write_text(dump_param_file(run_parameters(scenario, mode, n_samples, folder, layout, mcap)))
-    env = localhost_transport(isolated_env(domain))
+    env = isolated_env(domain)
     result = RunResult(scenario.name, str(folder), "failed", mode=mode, layout=layout, domain_id=domain,
                        n_samples=n_samples, whole_path=whole_path)
     procs: dict[str, NodeProcess] = {}
