@@ -190,16 +190,20 @@ def test_rrr3_paper_prints_the_domain_and_a_second_process_can_watch(ros_env, tm
 
 
 def test_rrr3_paper_exit_status_tells_a_disturbed_run(ros_env, tmp_path, capsys):
-    """A run that does not complete (here: a node killed) makes `rrr3 paper` exit 1 and say why."""
+    """A run that does not complete (here: a node killed) makes `rrr3 paper` exit 1 and say why; the signal
+    handlers it installed for its runs are gone when it returns."""
     sc = scenario("triangle", "constant", "pid")
     folder = tmp_path / "runs" / sc.name
     killer = threading.Thread(target=_kill_when_running, args=(folder, "controller_node"))
     killer.start()
+    handlers = {s: signal.getsignal(s) for s in (signal.SIGINT, signal.SIGTERM)}
     try:
         code = cli_main(["paper", sc.name, "--layout", "separate", "--duration", "30", "--out", str(tmp_path)])
     finally:
         killer.join()
     assert code == 1
+    # Its Ctrl-C handler was the runs' only: the caller's own are back (a later SIGINT here stops no run).
+    assert {s: signal.getsignal(s) for s in handlers} == handlers
     err = capsys.readouterr().err
     assert f"{sc.name} failed" in err and "controller_node exited with -9" in err, err
     assert "| failed |" in (tmp_path / "ros_vs_offline.md").read_text()

@@ -9,7 +9,7 @@ import os
 import signal
 import sys
 import time
-from collections.abc import Sequence
+from collections.abc import Callable, Sequence
 from concurrent.futures import Future, ProcessPoolExecutor, as_completed
 from dataclasses import asdict, replace
 from pathlib import Path
@@ -121,9 +121,17 @@ def _ros(args: argparse.Namespace) -> int:
         print(f"rrr3: {signal.Signals(signum).name}: stopping the runs", file=sys.stderr, flush=True)
         interrupt()
 
-    signal.signal(signal.SIGINT, stop)
-    signal.signal(signal.SIGTERM, stop)
+    # Only while the runs go on: a caller's own handlers (rrr3 driven from Python) are back afterwards.
+    previous = {s: signal.signal(s, stop) for s in (signal.SIGINT, signal.SIGTERM)}
+    try:
+        return _paper_runs(args, run_scenarios)
+    finally:
+        for s, handler in previous.items():
+            signal.signal(s, handler)
 
+
+def _paper_runs(args: argparse.Namespace, run_scenarios: Callable[..., list[RunResult]]) -> int:
+    """_ros's runs, read-backs and report (its signal handlers installed)."""
     scenarios = [parse_scenario_name(n) for n in args.scenario] if args.scenario else paper_matrix(False)
     if args.gravity and not args.scenario:
         scenarios += paper_matrix(True)
