@@ -27,7 +27,7 @@ from diagnostic_msgs.msg import DiagnosticArray, DiagnosticStatus, KeyValue
 from rclpy.clock import Clock, ClockType
 from rrr3_ros.graph import refresh_guard
 from rrr3_ros.loop_protocol import REALTIME_MAX_MISSED, InputLedger, PublisherGuard, SampleMatcher, Verdict
-from rrr3_ros.messages import JointOrder, JointPointOut, JointStateOut, WireReader, decode, stamp_ns
+from rrr3_ros.messages import JointOrder, JointPointOut, JointStateOut, Values, WireReader
 from rrr3_ros.node_main import RunnableNode, run_node, when_spare
 from rrr3_ros.params import declare_params, on_param_change
 from rrr3_ros.qos import data_qos
@@ -39,7 +39,6 @@ from rrr3_control.controller import JointController, JointMeasurement, JointSetp
 from rrr3_control.controller_params import ControllerParams, config_from_params
 from rrr3_control.loop_stats import LoopStats
 
-Values = tuple[tuple[float, ...], ...]  # one message's joint-ordered arrays
 INPUTS = ("/joint_states", "/joint_accelerations", "/joint_setpoint")
 SETPOINT_FIELDS = ("positions", "velocities", "accelerations")
 KEEP_ANSWERS = 8  # answers kept for resends of recent samples
@@ -115,16 +114,11 @@ class ControllerNode(RunnableNode):
     def _input(self, topic: str, data: bytes, msg_type: type, parse: Callable[[Any], Values],
                add: Callable[[int, Values, int | None], Verdict]) -> None:
         """The one boundary of every input: read or decode and check, refuse what the loop cannot have sent."""
-        known = self.readers[topic].read(data)
-        if known is not None:
-            stamp, values = known
-        else:
-            try:
-                msg = decode(data, msg_type, topic)
-                stamp, values = stamp_ns(msg), parse(msg)
-            except ValueError as exc:
-                self._refuse(topic, "malformed", str(exc))
-                return
+        try:
+            stamp, values = self.readers[topic].read_or_decode(data, msg_type, topic, parse)
+        except ValueError as exc:
+            self._refuse(topic, "malformed", str(exc))
+            return
         guard = self.input_guards[topic]
         refresh_guard(self, guard, self.subs[topic].get_publisher_count())  # a second publisher: refused at once
         if guard.foreign:

@@ -5,7 +5,7 @@ from __future__ import annotations
 import functools
 import math
 import struct
-from collections.abc import Sequence
+from collections.abc import Callable, Sequence
 from operator import itemgetter
 from typing import Any
 
@@ -19,6 +19,7 @@ from trajectory_msgs.msg import JointTrajectory, JointTrajectoryPoint
 from visualization_msgs.msg import Marker, MarkerArray
 
 WORLD_FRAME = "world"
+Values = tuple[tuple[float, ...], ...]  # one message's float arrays, in the template's joint order
 MAX_INPUT_BYTES = 65536  # an input message larger than this is refused before it is decoded (a few k joints)
 
 
@@ -186,7 +187,7 @@ class WireReader:
         self._expected = self._fixed(self._struct.unpack(buf))
         self._stamp, *self._slots = spans
 
-    def read(self, data: bytes) -> tuple[int, tuple[tuple[float, ...], ...]] | None:
+    def read(self, data: bytes) -> tuple[int, Values] | None:
         """(stamp ns, one tuple of floats per slot) when `data` is the template's layout with finite values."""
         if len(data) != self._struct.size:
             return None
@@ -198,6 +199,16 @@ class WireReader:
             return None
         sec, nanosec = parts[self._stamp]
         return sec * 1_000_000_000 + nanosec, values
+
+    def read_or_decode(self, data: bytes, msg_type: type, topic: str,
+                       parse: Callable[[Any], Values]) -> tuple[int, Values]:
+        """A loop input's (stamp ns, values): `read` when `data` is the template's layout, else the slow path,
+        the message decoded and `parse`d (ValueError naming `topic` and what is wrong)."""
+        known = self.read(data)
+        if known is not None:
+            return known
+        msg = decode(data, msg_type, topic)
+        return stamp_ns(msg), parse(msg)
 
 
 def decode(data: bytes, msg_type: type, topic: str) -> Any:

@@ -217,6 +217,17 @@ def test_wire_reader_leaves_every_other_layout_to_the_slow_path() -> None:
     assert all(reader.read(data) is None for data in other)
     perm = decode(other[0], JointState, "/joint_commands")
     assert JointOrder(NAMES).values(perm.effort, JointOrder(NAMES).order(perm.name), "e") == tuple(a[[1, 2, 0]])
+    # read_or_decode: the slow path for these, its errors naming the topic
+    order = JointOrder(NAMES)
+
+    def parse(m: JointState) -> tuple[tuple[float, ...]]:
+        return (order.values(m.effort, order.order(m.name), "effort"),)
+
+    assert reader.read_or_decode(other[0], JointState, "/joint_commands", parse) == (7, (tuple(a[[1, 2, 0]]),))
+    with pytest.raises(ValueError, match="effort"):
+        reader.read_or_decode(other[3], JointState, "/joint_commands", parse)
+    with pytest.raises(ValueError, match="/joint_commands message does not decode"):
+        reader.read_or_decode(other[-2], JointState, "/joint_commands", parse)
 
 
 def test_decode_refuses_oversized_and_undecodable_bytes_naming_the_topic() -> None:

@@ -57,8 +57,6 @@ from rrr3_ros.messages import (
     MarkersOut,
     PoseOut,
     WireReader,
-    decode,
-    stamp_ns,
 )
 from rrr3_ros.node_main import RunnableNode, run_node, when_spare
 from rrr3_ros.params import declare_params
@@ -192,18 +190,15 @@ class PlantNode(RunnableNode):
         n = self.ledger.refuse(COMMANDS, reason)
         self.get_logger().warning(f"refused joint_commands #{n} ({reason}): {detail}", throttle_duration_sec=1.0)
 
+    def _parse_command(self, msg: JointState) -> tuple[tuple[float, ...]]:
+        return (self.order.values(msg.effort, self.order.order(msg.name), "joint_commands.effort"),)
+
     def on_command(self, data: bytes) -> None:
-        known = self.reader_cmd.read(data)
-        if known is not None:
-            stamp, (effort,) = known
-        else:
-            try:
-                msg = decode(data, JointState, COMMANDS)
-                stamp = stamp_ns(msg)
-                effort = self.order.values(msg.effort, self.order.order(msg.name), "joint_commands.effort")
-            except ValueError as exc:
-                self.refuse("malformed", str(exc))
-                return
+        try:
+            stamp, (effort,) = self.reader_cmd.read_or_decode(data, JointState, COMMANDS, self._parse_command)
+        except ValueError as exc:
+            self.refuse("malformed", str(exc))
+            return
         guard = self.input_guards[COMMANDS]
         refresh_guard(self, guard, self.sub_cmd.get_publisher_count())  # a second commander: refused from its first
         if guard.foreign:

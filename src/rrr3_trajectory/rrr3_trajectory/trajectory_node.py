@@ -22,7 +22,7 @@ from rclpy.clock import Clock, ClockType
 from rclpy.qos import DurabilityPolicy, QoSProfile, ReliabilityPolicy
 from rrr3_ros.graph import refresh_guard
 from rrr3_ros.loop_protocol import InputLedger, PublisherGuard, SetpointSchedule
-from rrr3_ros.messages import JointPointOut, JointStateOut, PoseOut, WireReader, decode, stamp_ns
+from rrr3_ros.messages import JointPointOut, JointStateOut, PoseOut, WireReader
 from rrr3_ros.node_main import RunnableNode, run_node
 from rrr3_ros.params import declare_params
 from rrr3_ros.qos import data_qos
@@ -38,6 +38,10 @@ BLOCK = 100  # setpoints computed per vectorised call (about 0.25 ms here)
 BLOCK_COST_S = 0.0004  # slack needed to compute a block ahead
 AHEAD = 3  # periods the setpoints run ahead of the samples (the controller accepts up to its lead, 4)
 SAMPLES = "/joint_states"
+
+
+def _stamp_only(_msg: JointState) -> tuple[tuple[float, ...], ...]:
+    return ()  # the samples' values are not this node's business: only their stamps
 
 
 class TrajectoryNode(RunnableNode):
@@ -79,16 +83,12 @@ class TrajectoryNode(RunnableNode):
             f"{self.traj.measures.serial.min():.3f} (serial)")
 
     def on_sample(self, data: bytes) -> None:
-        known = self.reader.read(data)
-        if known is not None:
-            stamp = known[0]
-        else:
-            try:
-                stamp = stamp_ns(decode(data, JointState, SAMPLES))
-            except ValueError as exc:
-                self.ledger.refuse(SAMPLES, "malformed")
-                self.get_logger().warning(f"refused {SAMPLES}: {exc}", throttle_duration_sec=1.0)
-                return
+        try:
+            stamp, _ = self.reader.read_or_decode(data, JointState, SAMPLES, _stamp_only)
+        except ValueError as exc:
+            self.ledger.refuse(SAMPLES, "malformed")
+            self.get_logger().warning(f"refused {SAMPLES}: {exc}", throttle_duration_sec=1.0)
+            return
         refresh_guard(self, self.guard, self.sub_js.get_publisher_count())
         if self.guard.foreign:
             self.ledger.refuse(SAMPLES, "foreign publisher")
