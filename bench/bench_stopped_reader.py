@@ -26,11 +26,11 @@ import tempfile
 import time
 from pathlib import Path
 
+from bench_lockstep import NODES  # the loop's three nodes, the plant last
 from rrr3_bag.mcap_bag import open_recording
 from rrr3_bringup.matrix import parse_scenario_name
 from rrr3_ros.launch import NodeProcess, isolated_env
 
-NODES = (("rrr3_control", "controller_node"), ("rrr3_trajectory", "trajectory_node"), ("rrr3_sim", "plant_node"))
 SHM_PROFILE = ('<?xml version="1.0" encoding="UTF-8" ?>\n<dds xmlns="http://www.eprosima.com"><profiles>'
                '<participant profile_name="own" is_default_profile="true"><rtps/></participant></profiles></dds>\n')
 

@@ -3,8 +3,8 @@
 A Fast DDS writer that sends over shared memory to a reader whose process is stopped (SIGSTOP, Ctrl-Z)
 waits for it: the middleware's watchdog marks the frozen reader's port as dead, and every later send to that
 reader tries to open the port again and waits up to the port's health-check timeout (1 s) each time. The
-loop's nodes publishing to a stopped recorder stalled this way for the whole stop (a realtime plant missed
-2300-3000 of the 4000 deadlines of a 4 s stop, with safe stops). Readers that ask for UDP locators get
+loop's nodes publishing to a stopped recorder stalled this way (bench/bench_stopped_reader.py compares the
+two transports). Readers that ask for UDP locators get
 their data by a socket send, which never waits for the reader: a stopped recorder then only misses messages
 (counted), the loop goes on. The recorder's participant keeps its shared memory for what it sends.
 

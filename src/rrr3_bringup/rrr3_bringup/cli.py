@@ -9,7 +9,7 @@ import os
 import signal
 import sys
 import time
-from collections.abc import Callable, Sequence
+from collections.abc import Sequence
 from concurrent.futures import Future, ProcessPoolExecutor, as_completed
 from dataclasses import asdict, replace
 from pathlib import Path
@@ -115,7 +115,7 @@ def _ros(args: argparse.Namespace) -> int:
     Realtime: one run at a time, read back after the last (a realtime loop keeps a core busy; anything beside
     it costs it fresh commands). Exit status 0 when every run is 'completed' (or 'singular': the scenario's
     physics), else 1."""
-    from rrr3_bringup.experiment import interrupt, run_scenarios
+    from rrr3_bringup.experiment import interrupt
 
     def stop(signum: int, _frame: object) -> None:  # Ctrl-C or SIGTERM: stop the nodes, report what ran
         print(f"rrr3: {signal.Signals(signum).name}: stopping the runs", file=sys.stderr, flush=True)
@@ -124,14 +124,16 @@ def _ros(args: argparse.Namespace) -> int:
     # Only while the runs go on: a caller's own handlers (rrr3 driven from Python) are back afterwards.
     previous = {s: signal.signal(s, stop) for s in (signal.SIGINT, signal.SIGTERM)}
     try:
-        return _paper_runs(args, run_scenarios)
+        return _paper_runs(args)
     finally:
         for s, handler in previous.items():
             signal.signal(s, handler)
 
 
-def _paper_runs(args: argparse.Namespace, run_scenarios: Callable[..., list[RunResult]]) -> int:
+def _paper_runs(args: argparse.Namespace) -> int:
     """_ros's runs, read-backs and report (its signal handlers installed)."""
+    from rrr3_bringup.experiment import run_scenarios
+
     scenarios = [parse_scenario_name(n) for n in args.scenario] if args.scenario else paper_matrix(False)
     if args.gravity and not args.scenario:
         scenarios += paper_matrix(True)

@@ -286,6 +286,15 @@ def _call_on_shutdown(node: Node, prog: str) -> bool:
     return True
 
 
+def _shut_down(nodes: Sequence[Node], prog: str) -> bool:
+    """Every node's on_shutdown, signals ignored from now on; False when a hook failed. A second signal must
+    not kill the clean-up half way (rclpy's shutdown restores the default handlers, under which a SIGINT
+    0.1 s later ended the process with status -2)."""
+    signal.signal(signal.SIGINT, signal.SIG_IGN)
+    signal.signal(signal.SIGTERM, signal.SIG_IGN)
+    return all([_call_on_shutdown(node, prog) for node in nodes])  # a list: every hook runs
+
+
 def run_nodes(make_nodes: Sequence[Callable[[], Node]], args: list[str] | None = None, *,
               executor: str = "events") -> int:
     """Initialise rclpy, build the nodes in order, spin them under one executor until stopped, clean up.
@@ -318,10 +327,7 @@ def run_nodes(make_nodes: Sequence[Callable[[], Node]], args: list[str] | None =
         if not interrupted:
             print(f"{prog}: error: {_one_line(exc)}", file=sys.stderr, flush=True)
         else:  # the nodes built so far end as after a run: their on_shutdown (a recorder closes its file)
-            signal.signal(signal.SIGINT, signal.SIG_IGN)
-            signal.signal(signal.SIGTERM, signal.SIG_IGN)
-            for node in nodes:
-                _call_on_shutdown(node, prog)
+            _shut_down(nodes, prog)
         for node in nodes:
             node.destroy_node()
         rclpy.try_shutdown()
@@ -339,13 +345,8 @@ def run_nodes(make_nodes: Sequence[Callable[[], Node]], args: list[str] | None =
         code = EXIT_CALLBACK_ERROR
     _sparing.clear()  # the deadlines are over: the shutdown hooks take what they need
     _deferred.clear()
-    # Stopping now: a second signal must not kill the clean-up half way (rclpy's shutdown restores the
-    # default handlers, under which a SIGINT 0.1 s later ended the process with status -2).
-    signal.signal(signal.SIGINT, signal.SIG_IGN)
-    signal.signal(signal.SIGTERM, signal.SIG_IGN)
-    for node in nodes:
-        if not _call_on_shutdown(node, prog):
-            code = code or EXIT_CALLBACK_ERROR
+    if not _shut_down(nodes, prog):
+        code = code or EXIT_CALLBACK_ERROR
     requested = _requested(nodes)
     if code == EXIT_OK and stop.signal_name is None and requested is not None:
         code = requested
