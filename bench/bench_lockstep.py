@@ -13,7 +13,9 @@ Each part on its own isolated ROS graph (fresh ROS_DOMAIN_ID, localhost discover
     between processes (and UDP on 127.0.0.1 where a reader asks for it).
 (b) the bare two-process ping-pong with the plant's message set (bench/pingpong_nodes.py: messages built once,
     no work; the same executor): round trips/s, and (a) / (b). (a) and (b) run in turn ``--pairs`` times (4),
-    which goes first alternating: each pair's ratio, then their median and range.
+    which goes first alternating: each pair's ratio, then their median and range. For each, the CPU time
+    (user + system, all threads) each process spends per tick or round trip, sampled over CPU_WINDOW_S of
+    the steady run: what the two cores do between processes.
 (c) lockstep, composed: the same three nodes in one loop_container process; with and without the recorder.
 (d) the main job's start-up: a recorded composed run of one sample through the runner, wall time from
     start to the end of the run (what each of the paper's 12 runs pays beyond its simulated time).
@@ -35,14 +37,17 @@ import re
 import statistics
 import sys
 import tempfile
+import threading
+import time
 from pathlib import Path
 
 from rrr3_bringup.experiment import run_scenario
 from rrr3_bringup.matrix import parse_scenario_name
-from rrr3_ros.launch import NodeProcess, find_executable, isolated_env
+from rrr3_ros.launch import LaunchError, NodeProcess, find_executable, isolated_env
 from rrr3_ros.node_main import READY_TEXT
 
 HERE = Path(__file__).resolve().parent
+CPU_WINDOW_S = 1.5  # steady part of a run over which each process's CPU time is sampled (10 ms clock ticks)
 RATE_LINE = re.compile(r"round trips/s: ([0-9.]+)")
 NODES = (("rrr3_control", "controller_node"), ("rrr3_trajectory", "trajectory_node"), ("rrr3_sim", "plant_node"))
 
@@ -72,19 +77,56 @@ def _stats(workdir: Path, tag: str) -> dict[str, dict]:
     return {k: json.loads((workdir / f"{tag}_{k}.json").read_text()) for k in ("plant", "controller")}
 
 
-def lockstep_separate(workdir: Path, scenario: str, seconds: float) -> dict[str, dict]:
+def _cpu_s(pid: int) -> float:
+    """CPU time (user + system, every thread) of process `pid` so far, s."""
+    fields = Path(f"/proc/{pid}/stat").read_text().rsplit(")", 1)[1].split()
+    return (int(fields[11]) + int(fields[12])) / os.sysconf("SC_CLK_TCK")
+
+
+class CpuWindow(threading.Thread):
+    """Once `started` says the run is under way (and 0.3 s more), each process's CPU seconds per wall second
+    over CPU_WINDOW_S; empty if a process ended first (the run was too short to sample)."""
+
+    def __init__(self, procs: dict[str, NodeProcess], started: NodeProcess, text: str) -> None:
+        super().__init__(daemon=True)
+        self.procs, self.started, self.text = procs, started, text
+        self.cores: dict[str, float] = {}
+
+    def run(self) -> None:
+        try:
+            self.started.wait_for_log(self.text, timeout=120.0)
+            time.sleep(0.3)
+            t0, c0 = time.monotonic(), {n: _cpu_s(p.pid) for n, p in self.procs.items()}
+            time.sleep(CPU_WINDOW_S)
+            c1, dt = {n: _cpu_s(p.pid) for n, p in self.procs.items()}, time.monotonic() - t0
+        except (OSError, LaunchError):
+            return
+        if all(p.poll() is None for p in self.procs.values()):
+            self.cores = {n: (c1[n] - c0[n]) / dt for n in c0}
+
+    def per(self, rate: float, unit: str) -> str:
+        """The CPU time per `unit` (a tick, a round trip) at `rate` per second, per process."""
+        if not self.cores:
+            return "CPU not sampled (run too short)"
+        return f"CPU per {unit}: " + ", ".join(f"{n} {1e6 * c / rate:.0f} us" for n, c in self.cores.items())
+
+
+def lockstep_separate(workdir: Path, scenario: str, seconds: float) -> tuple[dict[str, dict], CpuWindow]:
     files = [*parse_scenario_name(scenario).param_files, _plant_overrides(workdir, "sep", seconds, "lockstep", 2)]
     env = isolated_env()  # the runner's graph: fresh domain, localhost discovery
-    procs = [NodeProcess.from_package(pkg, exe, workdir / f"sep_{exe}.log", env=env, params_files=files)
-             for pkg, exe in NODES]
+    procs = {exe: NodeProcess.from_package(pkg, exe, workdir / f"sep_{exe}.log", env=env, params_files=files)
+             for pkg, exe in NODES}
+    cpu = CpuWindow({n.split("_")[0]: p for n, p in procs.items()}, procs["plant_node"], "loop wired")
+    cpu.start()
     try:
-        code = procs[-1].wait(timeout=120 + 20 * seconds)
+        code = procs["plant_node"].wait(timeout=120 + 20 * seconds)
         if code != 0:
-            raise RuntimeError(f"plant_node exited with {code}:\n{procs[-1].log_tail()}")
+            raise RuntimeError(f"plant_node exited with {code}:\n{procs['plant_node'].log_tail()}")
     finally:
-        for p in procs:
+        for p in procs.values():
             p.stop(timeout=10.0)
-    return _stats(workdir, "sep")
+    cpu.join()
+    return _stats(workdir, "sep"), cpu
 
 
 def lockstep_composed(workdir: Path, scenario: str, seconds: float, record: bool,
@@ -109,19 +151,22 @@ def lockstep_composed(workdir: Path, scenario: str, seconds: float, record: bool
     return _stats(workdir, tag)
 
 
-def pingpong(workdir: Path, seconds: float) -> float:
-    """Round trips/s of the bare ping-pong with the plant's message set."""
+def pingpong(workdir: Path, seconds: float) -> tuple[float, CpuWindow]:
+    """Round trips/s of the bare ping-pong with the plant's message set, and its processes' CPU."""
     env = isolated_env()  # the runner's graph: fresh domain, localhost discovery
     script = [sys.executable, str(HERE / "pingpong_nodes.py")]
     with NodeProcess([*script, "pong", "--set", "plant"], workdir / "pong.log", env=env) as pong:
         pong.wait_for_log(READY_TEXT, timeout=60.0)
         with NodeProcess([*script, "ping", "--set", "plant"], workdir / "ping.log", env=env,
                          parameters={"seconds": seconds}) as ping:
+            cpu = CpuWindow({"ping": ping, "pong": pong}, ping, READY_TEXT)
+            cpu.start()
             ping.wait(timeout=seconds + 60.0)
+            cpu.join()
             match = RATE_LINE.search(ping.log_text())
             if match is None:
                 raise RuntimeError(f"ping printed no rate:\n{ping.log_tail()}")
-            return float(match.group(1))
+            return float(match.group(1)), cpu
 
 
 def _ms(seconds: float) -> str:
@@ -147,15 +192,17 @@ def main() -> None:
     for i in range(args.pairs):
         # Which goes first alternates: the second of two back-to-back runs was often the faster one here.
         if i % 2:
-            bare = pingpong(workdir, args.pingpong_seconds)
-            sep = lockstep_separate(workdir, args.scenario, args.sim_seconds)["plant"]["ticks_per_s"]
+            bare, bare_cpu = pingpong(workdir, args.pingpong_seconds)
+            stats, sep_cpu = lockstep_separate(workdir, args.scenario, args.sim_seconds)
         else:
-            sep = lockstep_separate(workdir, args.scenario, args.sim_seconds)["plant"]["ticks_per_s"]
-            bare = pingpong(workdir, args.pingpong_seconds)
+            stats, sep_cpu = lockstep_separate(workdir, args.scenario, args.sim_seconds)
+            bare, bare_cpu = pingpong(workdir, args.pingpong_seconds)
+        sep = stats["plant"]["ticks_per_s"]
         pairs.append((sep, bare))
         print(f"(a) lockstep, separate processes: {sep:8.1f} ticks/s; (b) bare two-process ping-pong, plant's "
               f"message set: {bare:8.1f} round trips/s; (a) / (b) = {sep / bare:.3f}  [pair {i + 1}, "
-              f"{'(b) first' if i % 2 else '(a) first'}]", flush=True)
+              f"{'(b) first' if i % 2 else '(a) first'}]\n    (a) {sep_cpu.per(sep, 'tick')}; "
+              f"(b) {bare_cpu.per(bare, 'round trip')}", flush=True)
     ratios = sorted(a / b for a, b in pairs)
     print(f"(a) / (b) over {len(pairs)} pairs: median {statistics.median(ratios):.3f}, "
           f"range {ratios[0]:.3f}-{ratios[-1]:.3f}", flush=True)

@@ -292,7 +292,7 @@ def test_stopped_recorder_does_not_hold_a_realtime_loop(nodes, probe) -> None:
     recorded = _recorded_joint_states(recorder, mcap)
     print(f"{late} samples in the last 1.5 s of the 3 s stop; recorded {recorded} of "
           f"{stats['published']['/joint_states']}; safe stops {stats['safe_stops']}, missed deadlines "
-          f"{stats['realtime']['missed_deadlines']}")
+          f"{stats['realtime']['missed_deadlines']}, longest period {1e3 * stats['realtime']['period_max_s']:.1f} ms")
     assert late >= 500, late  # 1500 at 1 kHz, however late; a loop held by the stopped reader: none
     assert stats["state"] == "DONE"
     assert recorded < stats["published"]["/joint_states"]  # the stop's messages are missed, not waited for
