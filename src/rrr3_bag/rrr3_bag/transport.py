@@ -4,15 +4,15 @@ A Fast DDS writer that sends over shared memory to a reader whose process is sto
 waits for it: the middleware's watchdog marks the frozen reader's port as dead, and every later send to that
 reader tries to open the port again and waits up to the port's health-check timeout (1 s) each time. The
 loop's nodes publishing to a stopped recorder stalled this way (bench/bench_stopped_reader.py compares the
-two transports). Readers that ask for UDP locators get
-their data by a socket send, which never waits for the reader: a stopped recorder then only misses messages
-(counted), the loop goes on. The recorder's participant keeps its shared memory for what it sends.
+two transports). The recorder's participant therefore asks for its data on UDP locators (its default unicast
+locators; the RMW's transports stay as they are for what it sends): writers reach it by a socket send, which
+never waits for the reader. A stopped recorder then only
+misses messages (counted), the loop goes on.
 
-The profile applies to the readers of one process, set through Fast DDS's own profile variable before the
-participant exists. Fast DDS then prints one line at start-up, ``[DDS_QOS_CHECK Error] unique_network_request
-cannot be set along specific locators``, from a QoS check of its own: the recorder's readers, its parameter
-services and the graph all work (its tests). A user's own Fast DDS profile wins (then add the profile's
-data_reader locator to it), and another RMW is left alone.
+The profile applies to one process, set through Fast DDS's own profile variable before the participant
+exists. A user's own Fast DDS profile wins (then add the profile's defaultUnicastLocatorList to it), and
+another RMW is left alone. (A data_reader profile with the same locator works too, but makes Fast DDS print
+a QoS-check error at start-up.)
 """
 
 from __future__ import annotations
@@ -26,7 +26,7 @@ FASTDDS_RMW = "rmw_fastrtps_cpp"  # rmw_fastrtps_dynamic_cpp reads the same prof
 
 
 def udp_readers_profile(env: Mapping[str, str], share: Path | None) -> Path | None:
-    """The profile to give this process's readers (share/rrr3_bag/fastdds_udp_readers.xml), or None: another
+    """The profile to give this process (share/rrr3_bag/fastdds_udp_readers.xml), or None: another
     RMW, a Fast DDS profile of the user's, or no installed profile (`share` None or without the file)."""
     if env.get("RMW_IMPLEMENTATION", FASTDDS_RMW) != FASTDDS_RMW:
         return None

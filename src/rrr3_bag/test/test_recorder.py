@@ -7,7 +7,6 @@ import array
 import itertools
 import json
 import os
-import re
 import shutil
 import signal
 import subprocess
@@ -260,13 +259,6 @@ def test_a_full_disk_is_one_line_naming_the_file_and_the_written_chunks_are_reco
     assert ks == list(range(len(ks)))
 
 
-def _fast_dds_udp_note(line: str) -> bool:
-    """The one line Fast DDS prints when a process's readers ask for UDP locators (rrr3_bag.transport): a QoS
-    check of its own that refuses no reader of the recorder's. Only this exact line is Fast DDS's here."""
-    plain = re.sub(r"\x1b\[[0-9;]*m", "", line)  # its colours
-    return "[DDS_QOS_CHECK Error] unique_network_request cannot be set along specific locators" in plain
-
-
 @pytest.mark.parametrize(
     ("params", "message"),
     [
@@ -288,7 +280,7 @@ def test_bad_parameters_exit_2_with_one_line(tmp_path, env, params, message):
                   str(tmp_path / v) if k == "output" else v) for k, v in params.items()}
     with recorder(tmp_path, env, "bad", **params) as rec:
         assert rec.wait(timeout=10.0) == 2
-    lines = [ln for ln in rec.log_text().splitlines() if ln.strip() and not _fast_dds_udp_note(ln)]
+    lines = [ln for ln in rec.log_text().splitlines() if ln.strip()]
     assert len(lines) == 1 and message in lines[0] and "Traceback" not in lines[0], lines
     assert existing.read_bytes() == b"keep me"
     assert not (tmp_path / "x.mcap").exists()

@@ -36,13 +36,14 @@ def test_no_installed_profile_means_none(tmp_path: Path) -> None:
     assert udp_readers_profile({}, tmp_path) is None  # a share folder without the file
 
 
-def test_the_profile_makes_every_reader_of_the_process_ask_for_udp() -> None:
+def test_the_profile_makes_the_participant_receive_over_udp_only() -> None:
     root = ET.parse(SOURCE_PROFILE).getroot()
-    readers = root.findall("dds:profiles/dds:data_reader", NS)
-    assert len(readers) == 1 and readers[0].get("is_default_profile") == "true"
-    locators = readers[0].findall("dds:unicastLocatorList/dds:locator", NS)
+    parts = root.findall("dds:profiles/dds:participant", NS)
+    assert len(parts) == 1 and parts[0].get("is_default_profile") == "true"
+    locators = parts[0].findall("dds:rtps/dds:defaultUnicastLocatorList/dds:locator", NS)
     assert [[child.tag for child in loc] for loc in locators] == [[f"{{{NS['dds']}}}udpv4"]]
-    assert not root.findall(".//dds:participant", NS)  # the participant's transports stay rmw's
+    # The transports stay the RMW's (it adds its own under localhost discovery), and no reader has locators.
+    assert not root.findall(".//dds:userTransports", NS) and not root.findall(".//dds:data_reader", NS)
 
 
 def test_the_installed_share_holds_the_profile() -> None:
