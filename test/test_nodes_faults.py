@@ -21,6 +21,7 @@ from loop_helpers import NODES, Probe, joint_state_values, offline_for, paper_fi
 from rcl_interfaces.msg import Parameter as ParameterMsg
 from rcl_interfaces.msg import ParameterType, ParameterValue
 from rcl_interfaces.srv import GetParameters, SetParameters
+from rclpy.duration import Duration
 from rosgraph_msgs.msg import Clock
 from rrr3_bag.mcap_bag import open_recording
 from rrr3_bringup.analysis import compare, load_run
@@ -117,11 +118,30 @@ def test_malformed_input_is_refused_counted_and_changes_nothing(nodes, probe) ->
     # The controller's answer to `now` first, so that the probe, which hears its own forgeries too, keeps
     # the controller's command for that stamp (a CI run had the NaN one first).
     probe.wait_for(lambda: now in loop.cmd.by_stamp(), 10.0, "the controller's answer to the newest sample")
+    # The nodes' readers must have matched the probe's writers too, not only the other way round (a volatile
+    # reader drops what comes before it knows the writer). The plant's graph check says so; the controller
+    # once a well-formed foreign setpoint has reached it.
+    probe.wait_for(lambda: "/joint_commands has 2 publishers" in loop.plant.log_text(), 10.0,
+                   "the plant to see the probe's commander")
     cmds, sps = bad_commands(now), bad_setpoints(now + 5 * T_NS)
-    for msg in cmds:
-        pub_cmd.publish(msg)
+    well_formed = joint_point(now + 5 * T_NS, NAMES, np.zeros(3), np.zeros(3), np.zeros(3))
+    sent = [0.0]
+
+    def controller_sees_the_probe() -> bool:
+        if time.monotonic() - sent[0] > 0.05:
+            pub_sp.publish(well_formed)  # refused as a foreign publisher's (that count is not asserted)
+            sent[0] = time.monotonic()
+        return "/joint_setpoint has 2 publishers" in loop.controller.log_text()
+
+    probe.wait_for(controller_sees_the_probe, 10.0, "the controller to see the probe's setpoint publisher")
+    # The setpoints first, acknowledged by the controller, then the commands (the 10^6-element one last):
+    # sent after that command, some setpoints never reached the controller (5 and 3 of the 6 counted in two
+    # runs; that command is about 14 MB).
     for msg in sps:
         pub_sp.publish(msg)
+    assert pub_sp.wait_for_all_acked(Duration(seconds=10.0))
+    for msg in cmds:
+        pub_cmd.publish(msg)
     time.sleep(0.5)
     probe.node.destroy_publisher(pub_cmd)
     probe.node.destroy_publisher(pub_sp)
