@@ -136,7 +136,7 @@ def test_malformed_input_is_refused_counted_and_changes_nothing(nodes, probe) ->
     probe.wait_for(controller_sees_the_probe, 10.0, "the controller to see the probe's setpoint publisher")
     # The setpoints first, acknowledged by the controller, then the commands (the 10^6-element one last):
     # sent after that command, some setpoints never reached the controller (5 and 3 of the 6 counted in two
-    # runs; that command is about 14 MB).
+    # runs; that command is 20 MB of CDR).
     for msg in sps:
         pub_sp.publish(msg)
     assert pub_sp.wait_for_all_acked(Duration(seconds=10.0))
