@@ -23,6 +23,7 @@ from rrr3_bringup.matrix import scenario
 from rrr3_bringup.offline import load_scenario, run_offline
 from rrr3_ros.messages import joint_point, joint_state
 from rrr3_ros.qos import data_qos
+from rrr3_trajectory.trajectory_node import AHEAD
 from sensor_msgs.msg import JointState
 from trajectory_msgs.msg import JointTrajectory
 
@@ -175,8 +176,9 @@ def test_a_killed_trajectory_does_not_stop_the_controller(nodes, probe) -> None:
     assert after - before > 100, f"{after - before} commands in the second after the trajectory died"
     procs["controller"].send_signal(signal.SIGINT)
     assert procs["controller"].wait(10.0) == 0
-    # ... each with the last setpoint it had, and it says so.
-    assert nodes.stats("controller_node")["held_setpoints"] >= after - before
+    # ... each with the last setpoint it had, and it says so: all but the samples whose setpoints the trajectory
+    # had sent ahead before it died (a CI run: 991 held of 992 commands).
+    assert nodes.stats("controller_node")["held_setpoints"] >= after - before - AHEAD
 
 
 def test_realtime_peers_on_sim_time_still_answer(nodes, probe) -> None:
