@@ -45,6 +45,7 @@ publish times and sequence numbers) takes its messages itself, from subscription
 
 from __future__ import annotations
 
+import contextlib
 import ctypes
 import gc
 import json
@@ -54,9 +55,10 @@ import signal
 import sys
 import time
 import traceback
-from collections.abc import Callable, Sequence
+from collections.abc import Callable, Iterator, Sequence
 from pathlib import Path
 from types import FrameType
+from typing import Any
 
 import rclpy
 from rclpy.executors import Executor, SingleThreadedExecutor
@@ -171,6 +173,24 @@ def _run_deferred(until: float) -> None:
 
 class _Interrupted(BaseException):
     """A stop signal while the nodes are still being built: nothing runs yet, so building stops at once."""
+
+
+@contextlib.contextmanager
+def _swallowed_interrupts_unprinted() -> Iterator[None]:
+    """While the nodes are built: an _Interrupted raised inside a callback from C code (numba's JIT cache
+    notifies through a ctypes callback) is swallowed there and printed as "Exception ignored" with a
+    traceback. Not printed: the signal is on record, and the building stops at the next node."""
+    previous = sys.unraisablehook
+
+    def hook(unraisable: Any) -> None:
+        if not isinstance(unraisable.exc_value, _Interrupted):
+            previous(unraisable)
+
+    sys.unraisablehook = hook
+    try:
+        yield
+    finally:
+        sys.unraisablehook = previous
 
 
 class _StopRequest:
@@ -315,11 +335,12 @@ def run_nodes(make_nodes: Sequence[Callable[[], Node]], args: list[str] | None =
         parse_ros_args(args if args is not None else sys.argv)
         rclpy.init(args=args, signal_handler_options=SignalHandlerOptions.NO)
         spinner = make_executor(executor)
-        for make in make_nodes:
-            stop.starting = bool(getattr(make, "interruptible_build", True))
-            if stop.signal_name is not None:  # signalled while an uninterruptible node was built
-                raise _Interrupted
-            nodes.append(make())
+        with _swallowed_interrupts_unprinted():
+            for make in make_nodes:
+                stop.starting = bool(getattr(make, "interruptible_build", True))
+                if stop.signal_name is not None:  # signalled while an uninterruptible node was built, or the
+                    raise _Interrupted  # interruption was swallowed by a callback from C code
+                nodes.append(make())
         stop.starting = False
     except (Exception, _Interrupted) as exc:
         stop.starting = False

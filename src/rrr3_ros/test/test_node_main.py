@@ -3,6 +3,7 @@ wait is queued once and run when it fits."""
 
 from __future__ import annotations
 
+import ctypes
 import math
 import os
 import signal
@@ -253,3 +254,49 @@ def test_a_signal_while_building_interrupts_it_unless_the_node_forbids_it(env, m
         signal.signal(signal.SIGINT, saved[0])
         signal.signal(signal.SIGTERM, saved[1])
     assert _BUILD_LOG == expect
+
+
+class _SignalledInC(RunnableNode):
+    """Signals its own process from inside a callback that C code calls (libc's qsort through ctypes), where
+    the handler's exception cannot propagate, as it happens inside numba's JIT cache callbacks."""
+
+    def __init__(self) -> None:
+        super().__init__("swallowing")
+
+        @ctypes.CFUNCTYPE(ctypes.c_int, ctypes.POINTER(ctypes.c_int), ctypes.POINTER(ctypes.c_int))
+        def compare(a, b) -> int:
+            os.kill(os.getpid(), signal.SIGINT)
+            for _ in range(1000):  # the handler runs between bytecodes: here, inside the callback
+                pass
+            return a[0] - b[0]
+
+        values = (ctypes.c_int * 2)(2, 1)
+        ctypes.CDLL(None).qsort(values, 2, ctypes.sizeof(ctypes.c_int), compare)
+        _BUILD_LOG.append("swallowing built")
+
+    def on_shutdown(self) -> None:
+        _BUILD_LOG.append("swallowing shut down")
+
+
+class _Never(RunnableNode):
+    def __init__(self) -> None:
+        _BUILD_LOG.append("built after the signal")
+        super().__init__("never")
+
+
+def test_a_signal_swallowed_by_a_callback_from_c_stops_the_building_at_the_next_node(env, monkeypatch):
+    """The built node ends as after a run, the next one is not built, exit 0, and the swallowed exception is
+    not reported as unraisable (Python prints those as "Exception ignored ..." with a traceback)."""
+    for key in ("ROS_DOMAIN_ID", "ROS_AUTOMATIC_DISCOVERY_RANGE"):
+        monkeypatch.setenv(key, env[key])
+    unraisable: list[BaseException | None] = []
+    monkeypatch.setattr(sys, "unraisablehook", lambda u: unraisable.append(u.exc_value))
+    saved = signal.getsignal(signal.SIGINT), signal.getsignal(signal.SIGTERM)
+    _BUILD_LOG.clear()
+    try:
+        assert run_nodes([_SignalledInC, _Never], ["building"]) == 0
+    finally:
+        signal.signal(signal.SIGINT, saved[0])
+        signal.signal(signal.SIGTERM, saved[1])
+    assert _BUILD_LOG == ["swallowing built", "swallowing shut down"]
+    assert unraisable == []
