@@ -15,7 +15,7 @@ from pathlib import Path
 
 import numpy as np
 import pytest
-from loop_helpers import CpuHogs, assert_equals_offline, joint_state_values, offline_for, paper_files
+from loop_helpers import PROBE_DEPTH, CpuHogs, assert_equals_offline, joint_state_values, offline_for, paper_files
 from rrr3_bringup.analysis import load_run
 from rrr3_bringup.experiment import run_scenario
 from rrr3_bringup.matrix import paper_matrix, scenario
@@ -87,9 +87,17 @@ class ManualRun:
         """Every sample the probe heard equals offline's, bit for bit. The probe must hear every one, unless
         `probe_may_miss`: a Python listener starved by CPU hogs falls behind the publishers' history and loses
         samples, by design (the loop never waits for a listener); then at least half, the last tenth included."""
+        stamps = [k * 1_000_000 for k in range(n)]
+        if probe_may_miss:  # under the hogs the probe's copy lags the plant by seconds: let it catch up first
+            last_tenth = stamps[9 * n // 10]
+            deadline = time.monotonic() + 30.0
+            while time.monotonic() < deadline:
+                with self.probe.lock:
+                    if max(set(self.js.by_stamp()) & set(self.cmd.by_stamp()), default=-1) >= last_tenth:
+                        break
+                time.sleep(0.05)
         with self.probe.lock:
             js, cmd = self.js.by_stamp(), self.cmd.by_stamp()
-        stamps = [k * 1_000_000 for k in range(n)]
         heard = sorted(set(js) & set(cmd))
         if probe_may_miss:
             assert set(js) <= set(stamps), "joint_states must carry only the stamps k T"
@@ -139,7 +147,9 @@ def test_a_flood_from_a_second_commander_pauses_lockstep_and_is_recovered(nodes,
     pub = probe.node.create_publisher(JointState, "joint_commands", data_qos())
     flood = joint_state(10**15, ["joint1", "joint2", "joint3"], effort=np.ones(3))
     sent = 0
-    while run.plant.poll() is None and sent < 30000:
+    # At most half the probe's queue: the probe hears its own flood too, and a fuller queue pushed the real
+    # controller's commands out of it (a clean clone lost the command for 1 ms). 100x the plant's queue.
+    while run.plant.poll() is None and sent < PROBE_DEPTH // 2:
         for _ in range(500):
             pub.publish(flood)
         sent += 500
